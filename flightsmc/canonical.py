@@ -1,0 +1,281 @@
+"""The Edwards–Spurgeon canonical (regular) form of thesis §4.2.2 and the working triple.
+
+For a triple (A, B, C) with rank(CB) = m the transformation T = T_a T_b T_c gives
+
+.. code-block:: text
+
+        [ A11  A12 ]         [ 0  ]                           r   n-p-r  p-m
+    A = [          ],    B = [    ],   C = [ 0  T_o ],   A11 = [ A11o A12o | A121m ]  r
+        [ A21  A22 ]         [ B2 ]                              [ 0    A22o | A122m ]  n-p-r
+                                                                 [ 0    A21o | A22m  ]  p-m
+
+(eq. 4.6–4.9, 4.55), where the r eigenvalues of A11o are the invariant zeros and
+(A22o, A21o) is observable. The working triple of the sliding-surface design is
+(Ã11, A122, C̃1) of eq. 4.56–4.57, reduced to (Ã11, B̃1, C̃1) by T_m' when
+rank(A122) = m' < m (eq. 4.59–4.61). For a square plant (p = m, §4.5) the working triple is empty
+and the sliding poles are the invariant zeros.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from .errors import StructureError
+
+__all__ = ["CanonicalForm", "canonical_form", "rank_tol", "null_space", "unobservable_subspace"]
+
+
+def rank_tol(M: np.ndarray, *, rtol: float = 1e-9) -> int:
+    """Numerical rank of ``M``: singular values above ``rtol`` times the largest (and 1e-12)."""
+    if M.size == 0:
+        return 0
+    sv = np.linalg.svd(M, compute_uv=False)
+    return int(np.sum(sv > max(rtol * sv[0], 1e-12)))
+
+
+def null_space(M: np.ndarray, *, rtol: float = 1e-9) -> np.ndarray:
+    """Orthonormal basis (columns) of the right null space of ``M``."""
+    n = M.shape[1]
+    if M.shape[0] == 0:
+        return np.eye(n)
+    _, sv, Vt = np.linalg.svd(M)
+    r = int(np.sum(sv > max(rtol * (sv[0] if sv.size else 0.0), 1e-12)))
+    return Vt[r:].T.copy()
+
+
+def unobservable_subspace(A: np.ndarray, C: np.ndarray, *, rtol: float = 1e-9) -> np.ndarray:
+    """Orthonormal basis of the unobservable subspace of the pair (A, C).
+
+    Grows an orthonormal basis Z of the observable directions span{Cᵀ, AᵀCᵀ, ...} (the
+    controllable subspace of the dual pair) with re-orthogonalisation at each step, and
+    returns its orthogonal complement.
+    """
+    n = A.shape[0]
+    if C.shape[0] == 0:
+        return np.eye(n)
+    scale = max(np.linalg.norm(A, 2), np.linalg.norm(C, 2), 1.0)
+    Z = sla.orth(C.T, rcond=rtol)
+    while Z.shape[1] < n:
+        grown = np.hstack([Z, A.T @ Z / scale])
+        Znew = sla.orth(grown, rcond=rtol)
+        if Znew.shape[1] == Z.shape[1]:
+            break
+        Z = Znew
+    return null_space(Z.T, rtol=rtol) if Z.shape[1] < n else np.zeros((n, 0))
+
+
+@dataclass(frozen=True)
+class CanonicalForm:
+    """The regular form of thesis eq. 4.6–4.9 with its partitions and transformations.
+
+    Attributes
+    ----------
+    T : (n, n) ndarray
+        T = T_a T_b T_c; canonical state x̄ = T x.
+    T_c, T_b, T_a : (n, n) ndarray
+        The successive transformations of §4.2.2 (eq. 4.10, 4.12, 4.13).
+    T_obs : (n-p, n-p) ndarray
+        Observability staircase of (A11ᵇ, A211ᵇ).
+    A, B, C : ndarray
+        The triple in canonical coordinates: B = [0; B2], C = [0 T_o].
+    B2 : (m, m) ndarray
+        Nonsingular input block.
+    T_o : (p, p) ndarray
+        Orthogonal output block.
+    r : int
+        Number of invariant zeros (eigenvalues of A11o).
+    A11, A12, A21, A22 : ndarray
+        Partition of eq. 4.6, A11 of size n-m.
+    C1 : (p-m, n-m) ndarray
+        [0 I_{p-m}] of eq. 4.20.
+    A11o : (r, r) ndarray
+        Block whose eigenvalues are the invariant zeros.
+    A121, A122 : ndarray
+        Rows of A12 (eq. 4.55): A122 of size (n-m-r) x m.
+    A11_tilde, C1_tilde : ndarray
+        Ã11 and C̃1 of eq. 4.56–4.57.
+    T_m : (m, m) ndarray
+        T_m' of eq. 4.59 (orthogonal): A122 T_m' = [B̃1 0].
+    m_prime : int
+        rank(A122).
+    B1_tilde : (n-m-r, m') ndarray
+        B̃1 of eq. 4.59.
+    """
+
+    T: np.ndarray
+    T_c: np.ndarray
+    T_b: np.ndarray
+    T_a: np.ndarray
+    T_obs: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    B2: np.ndarray
+    T_o: np.ndarray
+    n: int
+    m: int
+    p: int
+    r: int
+    A11: np.ndarray
+    A12: np.ndarray
+    A21: np.ndarray
+    A22: np.ndarray
+    C1: np.ndarray
+    A11o: np.ndarray
+    A121: np.ndarray
+    A122: np.ndarray
+    A11_tilde: np.ndarray
+    C1_tilde: np.ndarray
+    T_m: np.ndarray
+    m_prime: int
+    B1_tilde: np.ndarray
+
+    @property
+    def square(self) -> bool:
+        """True for a square plant (p = m, thesis §4.5)."""
+        return self.p == self.m
+
+    @property
+    def invariant_zeros(self) -> np.ndarray:
+        """Eigenvalues of A11o: the invariant zeros seen by the canonical form."""
+        return np.linalg.eigvals(self.A11o) if self.r else np.zeros(0, dtype=complex)
+
+    @property
+    def working_triple(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(Ã11, B̃1, C̃1): the triple whose output feedback K1 places the sliding poles."""
+        return self.A11_tilde, self.B1_tilde, self.C1_tilde
+
+    @property
+    def kimura_davison(self) -> bool:
+        """Kimura–Davison on the working triple: p + m' + r - 1 >= n (§4.4).
+
+        A square plant (§4.5) has an empty working triple, so nothing needs placing and the
+        condition holds trivially.
+        """
+        if self.n - self.m - self.r == 0:
+            return True
+        return self.p + self.m_prime + self.r - 1 >= self.n
+
+    def sliding_matrix(self, K: np.ndarray) -> np.ndarray:
+        """A11ˢ = A11 - A12 K C1 of eq. 4.29 / Σ of eq. 4.35a, for K of shape (m, p-m)."""
+        return self.A11 - self.A12 @ K @ self.C1
+
+    def K_from_K1(self, K1: np.ndarray, K2: np.ndarray | None = None) -> np.ndarray:
+        """K = T_m' [K1; K2] of eq. 4.60 (K2 = 0 by default)."""
+        if K2 is None:
+            K2 = np.zeros((self.m - self.m_prime, self.p - self.m))
+        return self.T_m @ np.vstack([K1, K2])
+
+    def F(self, K: np.ndarray, F2: np.ndarray | None = None) -> np.ndarray:
+        """Switching surface F = F2 [K I_m] T_oᵀ of eq. 4.31 (F2 = I by default)."""
+        F2 = np.eye(self.m) if F2 is None else F2
+        return F2 @ np.hstack([K, np.eye(self.m)]) @ self.T_o.T
+
+
+def canonical_form(A: np.ndarray, B: np.ndarray, C: np.ndarray, *, rtol: float = 1e-9) -> CanonicalForm:
+    """Transform (A, B, C) to the canonical form of thesis §4.2.2.
+
+    Parameters
+    ----------
+    A : (n, n) array_like
+    B : (n, m) array_like
+        Full column rank.
+    C : (p, n) array_like
+        Full row rank, m <= p <= n.
+    rtol : float
+        Relative tolerance of the rank decisions.
+
+    Returns
+    -------
+    CanonicalForm
+
+    Raises
+    ------
+    StructureError
+        If B or C is rank deficient, p < m, or rank(CB) < m (assumption A2).
+    """
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    C = np.asarray(C, dtype=float)
+    n, m, p = A.shape[0], B.shape[1], C.shape[0]
+    if rank_tol(B, rtol=rtol) < m:
+        raise StructureError(f"B has rank {rank_tol(B, rtol=rtol)} < m={m}: remove redundant inputs")
+    if rank_tol(C, rtol=rtol) < p:
+        raise StructureError(f"C has rank {rank_tol(C, rtol=rtol)} < p={p}: remove redundant outputs")
+    if p < m:
+        raise StructureError(f"p={p} outputs < m={m} inputs: the output-feedback designs need p >= m")
+    CB = C @ B
+    rank_CB = rank_tol(CB, rtol=rtol)
+    if rank_CB < m:
+        raise StructureError(
+            f"rank(CB)={rank_CB} < m={m}: the canonical form of §4.2.2 needs rank(CB)=m; "
+            "measure outputs with relative degree one in every input, or use method='observer' (§6.6)"
+        )
+
+    # T_c = [N_c; C] (eq. 4.10): the last p coordinates are the outputs themselves.
+    N_c = null_space(C, rtol=rtol).T
+    T_c = np.vstack([N_c, C])
+    T_c_inv = np.linalg.inv(T_c)
+    A_c = T_c @ A @ T_c_inv
+    B_c = T_c @ B
+    B_c1, B_c2 = B_c[: n - p], B_c[n - p:]
+
+    # T_22 orthogonal with T_22 B_c2 = [0; B2] (eq. 4.11), from a full QR with the rows reversed.
+    Q, _ = np.linalg.qr(B_c2, mode="complete")
+    T_22 = Q[:, ::-1].T
+    T_12 = -B_c1 @ np.linalg.solve(B_c2.T @ B_c2, B_c2.T)
+    T_b = np.block([[np.eye(n - p), T_12], [np.zeros((p, n - p)), T_22]])
+    T_b_inv = np.linalg.inv(T_b)
+    A_b = T_b @ A_c @ T_b_inv
+
+    # T_obs: unobservable part of (A11ᵇ, A211ᵇ) first (observability staircase).
+    A11_b = A_b[: n - p, : n - p]
+    A211_b = A_b[n - p: n - m, : n - p]
+    V = unobservable_subspace(A11_b, A211_b, rtol=rtol)
+    r = V.shape[1]
+    W = null_space(V.T, rtol=rtol) if r else np.eye(n - p)
+    T_obs_inv = np.hstack([V, W])
+    T_obs = T_obs_inv.T
+    T_a = sla.block_diag(T_obs, np.eye(p))
+    T = T_a @ T_b @ T_c
+    T_inv = np.linalg.inv(T)
+
+    Abar = T @ A @ T_inv
+    Bbar = T @ B
+    Cbar = C @ T_inv
+    # Clean the structural zeros the construction guarantees (round-off only).
+    Bbar[: n - m] = 0.0
+    Cbar[:, : n - p] = 0.0
+    Abar[r: n - p, :r] = 0.0
+    Abar[n - p: n - m, :r] = 0.0
+    B2 = Bbar[n - m:].copy()
+    T_o = Cbar[:, n - p:].copy()
+
+    A11 = Abar[: n - m, : n - m]
+    A12 = Abar[: n - m, n - m:]
+    A21 = Abar[n - m:, : n - m]
+    A22 = Abar[n - m:, n - m:]
+    C1 = np.hstack([np.zeros((p - m, n - p)), np.eye(p - m)])
+    A11o = A11[:r, :r]
+    A121, A122 = A12[:r], A12[r:]
+    A11_tilde = A11[r:, r:]
+    C1_tilde = np.hstack([np.zeros((p - m, n - p - r)), np.eye(p - m)])
+
+    # T_m' (eq. 4.59): orthogonal column operations with A122 T_m' = [B̃1 0].
+    if A122.shape[0]:
+        _, sv, Vt = np.linalg.svd(A122)
+        m_prime = int(np.sum(sv > max(rtol * (sv[0] if sv.size else 0.0), 1e-12)))
+        T_m = Vt.T
+    else:
+        m_prime, T_m = 0, np.eye(m)
+    B1_tilde = (A122 @ T_m)[:, :m_prime]
+
+    return CanonicalForm(
+        T=T, T_c=T_c, T_b=T_b, T_a=T_a, T_obs=T_obs, A=Abar, B=Bbar, C=Cbar, B2=B2, T_o=T_o,
+        n=n, m=m, p=p, r=r, A11=A11, A12=A12, A21=A21, A22=A22, C1=C1, A11o=A11o,
+        A121=A121, A122=A122, A11_tilde=A11_tilde, C1_tilde=C1_tilde, T_m=T_m,
+        m_prime=m_prime, B1_tilde=B1_tilde,
+    )

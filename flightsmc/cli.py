@@ -1,0 +1,49 @@
+"""The ``flightsmc`` command line.
+
+Each sub-command lives beside the code it drives and registers itself here through a
+``register(subparsers)`` function. A :class:`~flightsmc.errors.FlightSmcError` prints its message
+(no traceback) and exits with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from .errors import FlightSmcError
+
+__all__ = ["build_parser", "main"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every registered sub-command."""
+    from . import commands
+    from .flight import commands as flight_commands
+
+    parser = argparse.ArgumentParser(
+        prog="flightsmc",
+        description="Robust output-feedback sliding-mode flight control (design, simulate, fly).",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    commands.register(sub)
+    flight_commands.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the process exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except FlightSmcError as exc:
+        print(f"flightsmc {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"flightsmc {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,159 @@
+"""CLI sub-commands of the design core (``analyze``, ``design``, ``simulate``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .errors import DesignError, SimulationError
+
+__all__ = ["register", "parse_vector", "design_triple"]
+
+
+def parse_vector(text: str, name: str) -> np.ndarray:
+    """Parse ``"0.1,0.2,-1"`` into a float vector, or raise a SimulationError naming ``name``."""
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise SimulationError(f"{name}: expected comma-separated numbers like 0.1,0.2, got {text!r}") from None
+    if not values or not np.all(np.isfinite(values)):
+        raise SimulationError(f"{name}: expected finite comma-separated numbers, got {text!r}")
+    return np.array(values)
+
+
+def design_triple(triple, *, method: str = "auto", region: str | None = None, **gains):
+    """Design for ``triple`` with ``method`` (``auto`` picks the analysis's recommendation).
+
+    Raises
+    ------
+    StructureError, RegionError, DesignError
+        From the chosen design; ``auto`` on a triple no implemented method can handle.
+    """
+    from .analysis import analyze
+    from .robust import PoleRegion
+    from .smc.static import StaticOptions, design_static
+
+    if method == "auto":
+        an = analyze(triple)
+        method = an.method
+        if method == "none":
+            raise DesignError(f"no design method applies: {an.reason}")
+    if method != "static":
+        raise DesignError(
+            f"method {method!r} is not available in this version (only 'static'); "
+            "the analysis says why static may not apply: run `flightsmc analyze`"
+        )
+    opts = StaticOptions(region=PoleRegion.parse(region) if region else None,
+                         **{k: v for k, v in gains.items() if v is not None})
+    return design_static(triple, opts)
+
+
+def _cmd_analyze(args: argparse.Namespace) -> int:
+    from .analysis import analyze
+    from .triple import load_triple
+
+    triple = load_triple(args.triple)
+    an = analyze(triple)
+    if args.json:
+        print(json.dumps(an.to_dict(), indent=1))
+    else:
+        print(an.summary())
+    return 0
+
+
+def _cmd_design(args: argparse.Namespace) -> int:
+    from .triple import load_triple
+
+    triple = load_triple(args.triple)
+    design = design_triple(triple, method=args.method, region=args.region, alpha=args.alpha,
+                           delta=args.delta, K_f=args.K_f, K_g=args.K_g, K_a=args.K_a,
+                           max_pole=args.max_pole, rho_N=args.rho_N)
+    design.save(args.output)
+    print(f"method: {design.method} - {design.info.get('reason', '')}")
+    poles = ", ".join(f"{p.real:.4g}{p.imag:+.4g}j" for p in design.sliding_poles)
+    print(f"sliding poles: {poles}")
+    rob = design.robustness
+    if rob:
+        print("robustness of the sliding matrix: " + "  ".join(f"{k}={v:.4g}" for k, v in rob.items()))
+    print(f"lambda_max(L(N)) = {design.info['lambda_max_L']:.4g}   ||N|| = {design.info['N_norm']:.4g}")
+    cl = max(abs(complex(*p)) for p in design.info["closed_loop_poles"])
+    print(f"fastest closed-loop pole |lambda| = {cl:.4g} rad/s (max_pole {design.info['max_pole']:g})")
+    print(f"wrote {args.output}")
+    return 0
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from .design import load_design
+    from .linear_sim import simulate_linear
+    from .triple import load_triple
+
+    design = load_design(args.design)
+    plant = load_triple(args.plant) if args.plant else design.triple
+    x0 = parse_vector(args.x0, "--x0") if args.x0 else np.ones(plant.n) * 0.1
+    run = simulate_linear(design.controller(), plant, x0, duration=args.duration)
+    m = run.metrics
+    print(f"diverged: {m['diverged']}   ||y0|| = {m['y0_norm']:.4g}   ||y(T)|| = {m['y_final_norm']:.4g}")
+    print(f"reach time into ||s|| <= delta: {m['reach_time_s']}   settling time: {m['settling_time_s']}")
+    print(f"peak |u|: {m['u_peak']:.4g}")
+    if args.metrics:
+        Path(args.metrics).write_text(json.dumps(m, indent=1) + "\n")
+        print(f"wrote {args.metrics}")
+    if args.rrd:
+        from .record import write_recording
+
+        write_recording(
+            args.rrd, t=run.t,
+            outputs={n: run.y[:, i] for i, n in enumerate(run.outputs)},
+            inputs={n: run.u[:, i] for i, n in enumerate(run.inputs)},
+            s=run.s, delta=run.delta,
+            events=_events(run), title=f"{design.method} design on {Path(args.plant or args.design).name}",
+        )
+        print(f"wrote {args.rrd} (view with: rerun {args.rrd})")
+    return 1 if m["diverged"] else 0
+
+
+def _events(run) -> list[tuple[float, str, str]]:
+    m = run.metrics
+    ev: list[tuple[float, str, str]] = [(0.0, "INFO", "start of run")]
+    if m["reach_time_s"] is not None:
+        ev.append((m["reach_time_s"], "INFO", f"||s|| entered the boundary layer delta={run.delta:g}"))
+    if m["diverged"]:
+        ev.append((float(run.t[-1]), "ERROR", "run diverged"))
+    ev.append((float(run.t[-1]), "INFO", "end of run"))
+    return ev
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the design sub-commands to the ``flightsmc`` parser."""
+    p = sub.add_parser("analyze", help="structural analysis of a triple and the recommended method")
+    p.add_argument("triple", help="flightsmc.triple/1 JSON file")
+    p.add_argument("--json", action="store_true", help="print the analysis as JSON")
+    p.set_defaults(func=_cmd_analyze)
+
+    p = sub.add_parser("design", help="design a sliding-mode controller for a triple")
+    p.add_argument("triple", help="flightsmc.triple/1 JSON file")
+    p.add_argument("--method", default="auto", choices=["auto", "static", "compensator", "observer"])
+    p.add_argument("--region", help="pole region, e.g. re_max=-0.45,abs_max=0.8 "
+                   "(keys re_max, re_min, abs_max, zeta_min)")
+    p.add_argument("--alpha", type=float, help="convergence rate alpha of eq. 4.77")
+    p.add_argument("--delta", type=float, help="boundary-layer constant of eq. 2.33")
+    p.add_argument("--K-f", dest="K_f", type=float, help="unmatched output uncertainty bound K_f")
+    p.add_argument("--K-g", dest="K_g", type=float, help="matched input uncertainty bound K_g")
+    p.add_argument("--K-a", dest="K_a", type=float, help="additive uncertainty bound K_a")
+    p.add_argument("--max-pole", dest="max_pole", type=float,
+                   help="bound on |lambda| of the linear closed loop [rad/s] (default 30)")
+    p.add_argument("--rho-N", dest="rho_N", type=float, help="weight on ||N|| in eq. C.8")
+    p.add_argument("-o", "--output", default="design.json", help="design JSON to write")
+    p.set_defaults(func=_cmd_design)
+
+    p = sub.add_parser("simulate", help="simulate a design on a linear plant")
+    p.add_argument("design", help="flightsmc.design/1 JSON file")
+    p.add_argument("--plant", help="plant triple (default: the design's own triple)")
+    p.add_argument("--x0", help="initial state, comma-separated (default 0.1 each)")
+    p.add_argument("--duration", type=float, default=10.0, help="simulated time [s]")
+    p.add_argument("--metrics", help="write the metrics JSON here")
+    p.add_argument("--rrd", help="write a Rerun recording here")
+    p.set_defaults(func=_cmd_simulate)

@@ -1,0 +1,154 @@
+"""SMCDesign: the result of any sliding-mode design, and the ``flightsmc.design/1`` JSON format."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .analysis import complex_pairs
+from .errors import DesignError, TripleError
+from .triple import DesignTriple, as_matrix
+
+__all__ = ["DESIGN_FORMAT", "SMCDesign", "load_design"]
+
+DESIGN_FORMAT = "flightsmc.design/1"
+_METHODS = ("static", "compensator", "observer", "model_following")
+
+
+def _pairs_to_complex(value: Any, name: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1, 2)
+    except (TypeError, ValueError):
+        raise DesignError(f"{name}: expected a list of [re, im] pairs, got {value!r}") from None
+    return arr[:, 0] + 1j * arr[:, 1]
+
+
+@dataclass(frozen=True)
+class SMCDesign:
+    """A sliding-mode design with named matrices (thesis symbols) and its figures of merit.
+
+    Attributes
+    ----------
+    method : str
+        ``static`` | ``compensator`` | ``observer`` | ``model_following``.
+    triple : DesignTriple
+        The plant it was designed for (names, operating point).
+    analysis : dict
+        The structural analysis (``Analysis.to_dict()``).
+    matrices : dict of str to ndarray
+        Static: ``F``, ``G_l``, ``N``, ``K`` (and ``T``, the canonical transformation).
+    gains : dict of str to float
+        ``alpha``, ``delta``, ``K_f``, ``K_g``, ``K_a`` as used.
+    sliding_poles : ndarray of complex
+        Poles of the reduced-order sliding motion.
+    robustness : dict of str to float
+        The six measures of §4.6.2 of the sliding matrix.
+    info : dict
+        Everything else reported (region, closed-loop poles, λmax(L(N)), ‖N‖, reason ...).
+    """
+
+    method: str
+    triple: DesignTriple
+    analysis: Mapping[str, Any]
+    matrices: Mapping[str, np.ndarray]
+    gains: Mapping[str, float]
+    sliding_poles: np.ndarray
+    robustness: Mapping[str, float]
+    info: Mapping[str, Any] = field(default_factory=dict)
+
+    def controller(self) -> Any:
+        """The runtime control law of this design (see :mod:`flightsmc.smc.laws`)."""
+        if self.method == "static":
+            from .smc.static import static_law
+
+            return static_law(self.triple, self.matrices, self.gains)
+        raise DesignError(f"no runtime law for method {self.method!r} in this version")
+
+    def to_dict(self) -> dict[str, Any]:
+        """``flightsmc.design/1`` JSON-ready mapping."""
+        return {
+            "format": DESIGN_FORMAT,
+            "method": self.method,
+            "analysis": dict(self.analysis),
+            "matrices": {k: np.asarray(v).tolist() for k, v in self.matrices.items()},
+            "gains": {k: float(v) for k, v in self.gains.items()},
+            "sliding_poles": complex_pairs(self.sliding_poles),
+            "robustness": {k: float(v) for k, v in self.robustness.items()},
+            "info": _jsonable(self.info),
+            "triple": self.triple.to_dict(),
+        }
+
+    def save(self, path: str | Path) -> Path:
+        """Write the design JSON."""
+        path = Path(path)
+        path.write_text(json.dumps(self.to_dict(), indent=1) + "\n")
+        return path
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, source: str = "design") -> SMCDesign:
+        """Read a ``flightsmc.design/1`` mapping.
+
+        Raises
+        ------
+        DesignError
+            On a wrong format, a missing key or malformed matrices.
+        """
+        if not isinstance(data, Mapping):
+            raise DesignError(f"{source}: expected a JSON object, got {type(data).__name__}")
+        if data.get("format") != DESIGN_FORMAT:
+            raise DesignError(f"{source}: expected format {DESIGN_FORMAT!r}, got {data.get('format')!r}")
+        missing = [k for k in ("method", "matrices", "gains", "triple") if k not in data]
+        if missing:
+            raise DesignError(f"{source}: missing key(s) {missing} of a {DESIGN_FORMAT} file")
+        if data["method"] not in _METHODS:
+            raise DesignError(f"{source}: method must be one of {list(_METHODS)}, got {data['method']!r}")
+        try:
+            triple = DesignTriple.from_dict(data["triple"], source=f"{source}: triple")
+            matrices = {k: as_matrix(v, f"matrices.{k}") for k, v in data["matrices"].items()}
+        except TripleError as exc:
+            raise DesignError(str(exc)) from None
+        return cls(
+            method=data["method"],
+            triple=triple,
+            analysis=dict(data.get("analysis", {})),
+            matrices=matrices,
+            gains={k: float(v) for k, v in data["gains"].items()},
+            sliding_poles=_pairs_to_complex(data.get("sliding_poles", []), "sliding_poles"),
+            robustness=dict(data.get("robustness", {})),
+            info=dict(data.get("info", {})),
+        )
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        if np.iscomplexobj(value):
+            return complex_pairs(value)
+        return value.tolist()
+    if isinstance(value, complex):
+        return [value.real, value.imag]
+    if isinstance(value, np.generic):
+        return value.item()
+    if hasattr(value, "to_dict"):
+        return _jsonable(value.to_dict())
+    return value
+
+
+def load_design(path: str | Path) -> SMCDesign:
+    """Read a ``flightsmc.design/1`` JSON file."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except OSError as exc:
+        raise DesignError(f"{path}: cannot read the design file ({exc.strerror})") from None
+    except json.JSONDecodeError as exc:
+        raise DesignError(f"{path}: not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    return SMCDesign.from_dict(data, source=str(path))

@@ -1,0 +1,343 @@
+"""Static output-feedback sliding-mode design (thesis Chapter 4, §4.4–4.8).
+
+Design procedure (§4.8):
+
+1. canonical form and working triple (Ã11, B̃1, C̃1) (:mod:`flightsmc.canonical`);
+2. robust output feedback K1 placing the assignable sliding poles in a region
+   (:func:`flightsmc.robust.place_output_feedback`), K = T_m'[K1; K2] (eq. 4.60); the free
+   block K2 and K1 are then polished so that the whole sliding matrix A11ˢ = A11 - A12 K C1
+   (eq. 4.29), invariant zeros included, is as normal as possible — the thesis sets K2 = 0;
+3. F = F2 [K I] T_oᵀ (eq. 4.31);
+4. N trading λmax(L(N)) against ‖N‖ (eq. 4.81, C.8) with the fastest closed-loop pole bounded;
+5. ρ of eq. 4.80 with the limit K_g < 1/k checked, and the boundary layer δ of eq. 2.33.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.optimize as so
+
+from ..analysis import analyze, complex_pairs
+from ..canonical import CanonicalForm, canonical_form
+from ..design import SMCDesign
+from ..errors import DesignError, StructureError
+from ..robust import PoleRegion, place_output_feedback, robustness_measures
+from ..triple import DesignTriple
+from .laws import StaticSMCLaw
+
+__all__ = [
+    "StaticOptions",
+    "design_static",
+    "design_N",
+    "reachability_matrix",
+    "closed_loop_matrix",
+    "static_law",
+    "DEFAULT_MAX_POLE",
+]
+
+#: Fastest closed-loop pole [rad/s] allowed by default: |λ| dt = 0.3 for a 100 Hz controller.
+DEFAULT_MAX_POLE = 30.0
+
+
+@dataclass(frozen=True)
+class StaticOptions:
+    """Options of the static design (all have defaults suited to a 100 Hz flight controller).
+
+    Attributes
+    ----------
+    region : PoleRegion
+        Where the assignable sliding poles go.
+    alpha : float
+        Convergence rate α of eq. 4.77 (≥ 0).
+    delta : float
+        Boundary-layer constant δ of eq. 2.33 (> 0).
+    K_f, K_g, K_a : float
+        Uncertainty bounds of eq. 4.5 used by ρ (eq. 4.80).
+    rho_N : float
+        Weight ρ on ‖N‖₂ in J(N) = λmax(L(N)) + ρ‖N‖ (eq. C.8).
+    max_pole : float
+        Bound on |λ| of the linear closed loop A - B(FCB)⁻¹G_l C [rad/s].
+    seed : int
+        Seed of the robust placement's multi-start.
+    """
+
+    region: PoleRegion | None = None
+    alpha: float = 0.0
+    delta: float = 0.01
+    K_f: float = 1e-3
+    K_g: float = 1e-3
+    K_a: float = 1e-3
+    rho_N: float = 1e-3
+    max_pole: float = DEFAULT_MAX_POLE
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("alpha", "K_f", "K_g", "K_a", "rho_N"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise DesignError(f"{name} must be a finite number >= 0, got {value}")
+        if not (np.isfinite(self.delta) and self.delta > 0):
+            raise DesignError(f"delta (boundary layer of eq. 2.33) must be > 0, got {self.delta}")
+        if not (np.isfinite(self.max_pole) and self.max_pole > 0):
+            raise DesignError(f"max_pole must be > 0 rad/s, got {self.max_pole}")
+
+
+def reachability_matrix(F: np.ndarray, C: np.ndarray, A: np.ndarray, N: np.ndarray,
+                        alpha: float) -> np.ndarray:
+    """L(N) = (FC)ᵀ [FCA(I - NC) - (α/2) FC] of eq. 4.81 (not symmetrised)."""
+    FC = F @ C
+    n = A.shape[0]
+    return FC.T @ (FC @ A @ (np.eye(n) - N @ C) - 0.5 * alpha * FC)
+
+
+def _lambda_max_sym(L: np.ndarray) -> float:
+    return float(np.linalg.eigvalsh(0.5 * (L + L.T))[-1])
+
+
+def closed_loop_matrix(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarray,
+                       G_l: np.ndarray) -> np.ndarray:
+    """A - B(FCB)⁻¹G_l C: the linear part of the closed loop under eq. 4.76."""
+    return A - B @ np.linalg.solve(F @ C @ B, G_l @ C)
+
+
+def design_N(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarray, *, alpha: float,
+             rho_N: float, max_pole: float) -> dict[str, object]:
+    """Design N for the reaching law (eq. 4.76, 4.81) by the trade-off of eq. C.8.
+
+    L(N) ≤ 0 holds exactly only when FCA(I - NC) maps ker(FC) to zero. With W = FCA, the
+    family N(γ) = W⁺(W + γ FC)C⁺ gives FCA(I - NC) = W(I - C⁺C) - γ FC, so that
+    λmax(L(N(γ))) decays like 1/γ while ‖N‖ and the fastest closed-loop pole grow like γ.
+    γ is chosen to minimise J = λmax(L) + ρ‖N‖₂ (eq. C.8) over the γ that keep
+    A - B(FCB)⁻¹G_l C Hurwitz with every |λ| ≤ max_pole. N = 0 is kept when it is as good.
+
+    Returns
+    -------
+    dict
+        ``N``, ``G_l``, ``gamma``, ``lambda_max_L``, ``N_norm``, ``closed_loop_poles``, ``J``.
+    """
+    n, p = A.shape[0], C.shape[0]
+    FC = F @ C
+    W = FC @ A
+    W_pinv = np.linalg.pinv(W)
+    C_pinv = np.linalg.pinv(C)
+    N0 = W_pinv @ W @ C_pinv
+    N1 = W_pinv @ FC @ C_pinv
+
+    def evaluate(N: np.ndarray) -> dict[str, object]:
+        G_l = F @ C @ A @ N + 0.5 * alpha * F
+        Acl = closed_loop_matrix(A, B, C, F, G_l)
+        poles = np.linalg.eigvals(Acl)
+        lam = _lambda_max_sym(reachability_matrix(F, C, A, N, alpha))
+        N_norm = float(np.linalg.norm(N, 2)) if N.size else 0.0
+        ok = bool(np.all(poles.real < 0) and np.max(np.abs(poles)) <= max_pole)
+        return {"N": N, "G_l": G_l, "lambda_max_L": lam, "N_norm": N_norm,
+                "closed_loop_poles": poles, "J": lam + rho_N * N_norm, "feasible": ok}
+
+    best = evaluate(np.zeros((n, p)))
+    best["gamma"] = 0.0
+    if not best["feasible"]:
+        best["J"] = np.inf
+    candidates = []
+    for g in np.geomspace(1e-4, max_pole * 4, 121):
+        ev = evaluate(N0 + g * N1)
+        ev["gamma"] = float(g)
+        candidates.append(ev)
+        if ev["feasible"] and ev["J"] < best["J"]:
+            best = ev
+    if not np.isfinite(best["J"]):
+        fastest = min(candidates, key=lambda e: np.max(e["closed_loop_poles"].real))
+        raise DesignError(
+            "no reaching gain N keeps the linear closed loop A - B(FCB)^-1 G_l C Hurwitz with "
+            f"|poles| <= max_pole={max_pole:g} rad/s (least unstable found: max Re = "
+            f"{np.max(fastest['closed_loop_poles'].real):.3g}); raise max_pole, raise alpha, or "
+            "move the sliding poles left"
+        )
+    if best["gamma"] > 0:
+        g_lo, g_hi = best["gamma"] / 1.06, best["gamma"] * 1.06
+
+        def J_of(logg: float) -> float:
+            ev = evaluate(N0 + np.exp(logg) * N1)
+            return float(ev["J"]) if ev["feasible"] else np.inf
+
+        res = so.minimize_scalar(J_of, bounds=(np.log(g_lo), np.log(g_hi)), method="bounded",
+                                 options={"xatol": 1e-4})
+        if np.isfinite(res.fun) and res.fun < best["J"]:
+            best = evaluate(N0 + np.exp(res.x) * N1)
+            best["gamma"] = float(np.exp(res.x))
+    best.pop("feasible")
+    return best
+
+
+def _polish_K(cf: CanonicalForm, K0: np.ndarray, region: PoleRegion, *, gain_weight: float,
+              time_budget_s: float) -> np.ndarray:
+    """Refine K so that A11ˢ = A11 - A12 K C1 (zeros included) is as normal as possible.
+
+    Minimises log K(W) of A11ˢ + gain_weight ‖K‖_F² with the assignable poles
+    eig(Ã11 - A122 K C̃1) kept inside ``region``; returns K0 if nothing better is found.
+    """
+    m, q = K0.shape
+    if K0.size == 0 or cf.n - cf.m == 1:
+        return K0
+    A11t, A122, C1t = cf.A11_tilde, cf.A122, cf.C1_tilde
+    K0_norm = max(float(np.linalg.norm(K0)), 1.0)
+
+    def cost(k: np.ndarray) -> float:
+        K = k.reshape(m, q)
+        if A11t.size:
+            viol = region.violation(np.linalg.eigvals(A11t - A122 @ K @ C1t))
+            if np.any(viol > 0):
+                return 1e6 * (1.0 + float(np.sum(viol)))
+        kw = robustness_measures(cf.sliding_matrix(K)).K_W
+        if not np.isfinite(kw):
+            return 1e6
+        return float(np.log(kw) + gain_weight * np.sum(K**2) / K0_norm**2)
+
+    start = time.perf_counter()
+    best_k, best_J = K0.ravel(), cost(K0.ravel())
+    for _ in range(3):
+        if time.perf_counter() - start > time_budget_s:
+            break
+        res = so.minimize(cost, best_k, method="Nelder-Mead",
+                          options={"maxfev": 400 * K0.size, "xatol": 1e-8, "fatol": 1e-10})
+        if res.fun < best_J - 1e-12:
+            best_k, best_J = res.x, float(res.fun)
+        else:
+            break
+    return best_k.reshape(m, q)
+
+
+def design_static(triple: DesignTriple, options: StaticOptions | None = None) -> SMCDesign:
+    """Static output-feedback sliding-mode design of thesis Chapter 4.
+
+    Parameters
+    ----------
+    triple : DesignTriple
+        Plant (A, B, C); D is ignored (the law is designed for y = Cx).
+    options : StaticOptions, optional
+
+    Returns
+    -------
+    SMCDesign
+        ``method="static"`` with matrices ``F``, ``G_l``, ``N``, ``K``, ``T``.
+
+    Raises
+    ------
+    StructureError
+        If the triple is uncontrollable, rank(CB) < m, has zeros outside the open left half
+        plane, or fails Kimura–Davison on the working triple; the message names the condition
+        and the method to try instead.
+    RegionError
+        If the region is empty or the working triple cannot reach it.
+    DesignError
+        If no N keeps the closed loop Hurwitz or K_g ≥ 1/k.
+    """
+    opts = options or StaticOptions()
+    region = opts.region if opts.region is not None else PoleRegion.default()
+    region.validate()
+    an = analyze(triple)
+    A, B, C = triple.A, triple.B, triple.C
+    if not an.controllable:
+        raise StructureError("(A, B) is not controllable (assumption A1 of §4.2): "
+                             "remove uncontrollable states or add inputs")
+    if an.rank_CB < an.m:
+        raise StructureError(
+            f"rank(CB)={an.rank_CB} < m={an.m} (assumption A2 of §4.2): the static and compensator "
+            "designs need rank(CB)=m; try method='observer' or outputs with relative degree one"
+        )
+    if not an.minimum_phase:
+        zeros = ", ".join(f"{z.real:.4g}{z.imag:+.4g}j" for z in an.invariant_zeros if z.real >= -1e-7)
+        raise StructureError(
+            f"invariant zero(s) {zeros} are not stable; they would be sliding poles (eq. 4.58), so "
+            "the static design cannot be stable: try method='observer' (Chapter 6)"
+        )
+    if not an.kimura_davison:
+        raise StructureError(
+            f"Kimura-Davison fails on the working triple: p + m' + r - 1 = "
+            f"{an.p + an.m_prime + an.r - 1} < n = {an.n} (§4.4); try method='compensator' (Chapter 5)"
+        )
+    cf = canonical_form(A, B, C)
+    m, p, r = cf.m, cf.p, cf.r
+    A11t, B1t, C1t = cf.working_triple
+    placement = None
+    if A11t.shape[0] and B1t.shape[1]:
+        placement = place_output_feedback(A11t, B1t, C1t, region, seed=opts.seed)
+        K1 = placement.K
+    else:
+        K1 = np.zeros((cf.m_prime, p - m))
+    K = cf.K_from_K1(K1)
+    K = _polish_K(cf, K, region, gain_weight=1e-2, time_budget_s=0.5)
+    F = cf.F(K)
+    A11s = cf.sliding_matrix(K)
+    sliding_poles = np.sort_complex(np.linalg.eigvals(A11s)) if A11s.size else np.zeros(0, complex)
+    FCB = F @ C @ B
+    FC_norm = float(np.linalg.norm(F @ C, 2))
+    k = FC_norm * float(np.linalg.norm(np.linalg.inv(FCB), 2))
+    if opts.K_g * k >= 1.0:
+        raise DesignError(
+            f"K_g={opts.K_g:g} violates the limit K_g < 1/k = {1.0 / k:.4g} of eq. 4.80 "
+            f"(k = ||FC|| ||(FCB)^-1|| = {k:.4g}); lower K_g"
+        )
+    reach = design_N(A, B, C, F, alpha=opts.alpha, rho_N=opts.rho_N, max_pole=opts.max_pole)
+    N, G_l = reach["N"], reach["G_l"]
+    Acl = closed_loop_matrix(A, B, C, F, G_l)
+    cl_poles = np.linalg.eigvals(Acl)
+    if not np.all(cl_poles.real < 0):
+        raise DesignError(f"internal check failed: closed loop not Hurwitz (poles {cl_poles})")
+    measures = robustness_measures(A11s) if A11s.size else None
+    working = robustness_measures(A11t - B1t @ K1 @ C1t) if A11t.size else None
+    info = {
+        "reason": an.reason,
+        "region": region.to_dict(),
+        "r": r,
+        "m_prime": cf.m_prime,
+        "working_triple": {"A11_tilde": A11t, "B1_tilde": B1t, "C1_tilde": C1t},
+        "K1": K1,
+        "placement_method": None if placement is None else placement.method,
+        "robustness_working": None if working is None else working.to_dict(),
+        "robustness_open_loop": robustness_measures(A).to_dict(),
+        "lambda_max_L": reach["lambda_max_L"],
+        "N_norm": reach["N_norm"],
+        "N_gamma": reach["gamma"],
+        "rho_N": opts.rho_N,
+        "max_pole": opts.max_pole,
+        "closed_loop_poles": complex_pairs(np.sort_complex(cl_poles)),
+        "k": k,
+        "FC_norm": FC_norm,
+    }
+    return SMCDesign(
+        method="static",
+        triple=triple,
+        analysis=an.to_dict(),
+        matrices={"F": F, "G_l": G_l, "N": N, "K": K, "T": cf.T},
+        gains={"alpha": opts.alpha, "delta": opts.delta, "K_f": opts.K_f, "K_g": opts.K_g,
+               "K_a": opts.K_a},
+        sliding_poles=sliding_poles,
+        robustness={} if measures is None else measures.to_dict(),
+        info=info,
+    )
+
+
+def static_law(triple: DesignTriple, matrices: Mapping[str, np.ndarray],
+               gains: Mapping[str, float]) -> StaticSMCLaw:
+    """The runtime law of eq. 4.76 from a design's matrices and gains."""
+    F, G_l = np.asarray(matrices["F"]), np.asarray(matrices["G_l"])
+    if F.shape != (triple.m, triple.p) or G_l.shape != (triple.m, triple.p):
+        raise DesignError(
+            f"matrices.F and matrices.G_l must be {triple.m}x{triple.p} for this plant, got "
+            f"{F.shape[0]}x{F.shape[1]} and {G_l.shape[0]}x{G_l.shape[1]}"
+        )
+    FCB = F @ triple.C @ triple.B
+    if np.linalg.matrix_rank(FCB) < triple.m:
+        raise DesignError("FCB is singular for this plant: the design does not match the triple")
+    FCB_inv = np.linalg.inv(FCB)
+    FC_norm = float(np.linalg.norm(F @ triple.C, 2))
+    k = FC_norm * float(np.linalg.norm(FCB_inv, 2))
+    return StaticSMCLaw(
+        F=F, G_l=G_l, FCB_inv=FCB_inv, FC_norm=FC_norm, k=k,
+        K_f=float(gains.get("K_f", 0.0)), K_g=float(gains.get("K_g", 0.0)),
+        K_a=float(gains.get("K_a", 0.0)), delta=float(gains.get("delta", 0.01)),
+    )
