@@ -63,11 +63,13 @@ class SMCDesign:
 
     def controller(self) -> Any:
         """The runtime control law of this design (see :mod:`flightsmc.smc.laws`)."""
-        if self.method == "static":
-            from .smc.static import static_law
+        import importlib
 
-            return static_law(self.triple, self.matrices, self.gains)
-        raise DesignError(f"no runtime law for method {self.method!r} in this version")
+        try:
+            module = importlib.import_module(f"flightsmc.smc.{self.method}")
+        except ModuleNotFoundError:
+            raise DesignError(f"no runtime law for method {self.method!r} in this version") from None
+        return module.runtime_law(self.triple, self.matrices, self.gains)
 
     def to_dict(self) -> dict[str, Any]:
         """``flightsmc.design/1`` JSON-ready mapping."""

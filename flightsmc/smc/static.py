@@ -25,7 +25,7 @@ from ..analysis import analyze, complex_pairs
 from ..canonical import CanonicalForm, canonical_form
 from ..design import SMCDesign
 from ..errors import DesignError, StructureError
-from ..robust import PoleRegion, place_output_feedback, robustness_measures
+from ..robust import DEFAULT_REGION, PoleRegion, place_output_feedback, robustness_measures
 from ..triple import DesignTriple
 from .laws import StaticSMCLaw
 
@@ -35,7 +35,7 @@ __all__ = [
     "design_N",
     "reachability_matrix",
     "closed_loop_matrix",
-    "static_law",
+    "runtime_law",
     "DEFAULT_MAX_POLE",
 ]
 
@@ -161,11 +161,11 @@ def design_N(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarray, *, alph
 
         def J_of(logg: float) -> float:
             ev = evaluate(N0 + np.exp(logg) * N1)
-            return float(ev["J"]) if ev["feasible"] else np.inf
+            return float(ev["J"]) if ev["feasible"] else 1e300
 
         res = so.minimize_scalar(J_of, bounds=(np.log(g_lo), np.log(g_hi)), method="bounded",
                                  options={"xatol": 1e-4})
-        if np.isfinite(res.fun) and res.fun < best["J"]:
+        if res.fun < best["J"]:
             best = evaluate(N0 + np.exp(res.x) * N1)
             best["gamma"] = float(np.exp(res.x))
     best.pop("feasible")
@@ -236,7 +236,7 @@ def design_static(triple: DesignTriple, options: StaticOptions | None = None) ->
         If no N keeps the closed loop Hurwitz or K_g ≥ 1/k.
     """
     opts = options or StaticOptions()
-    region = opts.region if opts.region is not None else PoleRegion.default()
+    region = opts.region if opts.region is not None else DEFAULT_REGION
     region.validate()
     an = analyze(triple)
     A, B, C = triple.A, triple.B, triple.C
@@ -321,7 +321,7 @@ def design_static(triple: DesignTriple, options: StaticOptions | None = None) ->
     )
 
 
-def static_law(triple: DesignTriple, matrices: Mapping[str, np.ndarray],
+def runtime_law(triple: DesignTriple, matrices: Mapping[str, np.ndarray],
                gains: Mapping[str, float]) -> StaticSMCLaw:
     """The runtime law of eq. 4.76 from a design's matrices and gains."""
     F, G_l = np.asarray(matrices["F"]), np.asarray(matrices["G_l"])

@@ -1,0 +1,1 @@
+"""JSBSim front end: aircraft catalogue, flight points, trim, linearisation, closed loop."""

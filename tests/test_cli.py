@@ -1,0 +1,88 @@
+"""The `flightsmc` CLI: analyze, design, simulate; user errors exit 2 with one message, no traceback."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+from reference_systems import thesis_triple
+
+from flightsmc.cli import main
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "flightsmc.cli", *args], capture_output=True, text=True,
+                          timeout=120)
+
+
+@pytest.fixture()
+def triple_492(tmp_path):
+    return thesis_triple("thesis-4.9.2").save(tmp_path / "t492.json")
+
+
+def test_analyze_prints_the_method(triple_492, capsys):
+    assert main(["analyze", str(triple_492)]) == 0
+    out = capsys.readouterr().out
+    assert "recommended method: static" in out and "invariant zeros: -1" in out
+    assert main(["analyze", str(triple_492), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["kimura_davison"] is True and data["invariant_zeros"] == [[-1.0, 0.0]]
+
+
+def test_design_then_simulate_writes_json_metrics_and_rrd(triple_492, tmp_path, capsys):
+    design = tmp_path / "d.json"
+    assert main(["design", str(triple_492), "--method", "auto", "--region", "re_max=-2,abs_max=4",
+                 "-o", str(design)]) == 0
+    d = json.loads(design.read_text())
+    assert d["format"] == "flightsmc.design/1" and d["method"] == "static"
+    for key in ("F", "G_l", "N"):
+        assert key in d["matrices"]
+    for key in ("alpha", "delta", "K_f", "K_g", "K_a"):
+        assert key in d["gains"]
+    assert set(d["robustness"]) == {"Delta2", "DeltaF", "K_W", "MS", "delta", "nu"}
+    assert any(abs(p[0] + 1.0) < 1e-8 for p in d["sliding_poles"])
+    metrics, rrd = tmp_path / "m.json", tmp_path / "run.rrd"
+    assert main(["simulate", str(design), "--plant", str(triple_492), "--x0", "1,0.05,0.01,0.2",
+                 "--duration", "15", "--metrics", str(metrics), "--rrd", str(rrd)]) == 0
+    m = json.loads(metrics.read_text())
+    assert m["diverged"] is False and m["reach_time_s"] is not None
+    assert m["y_final_norm"] < 1e-3 * m["y0_norm"]
+    for key in ("y0_norm", "settling_time_s", "u_peak"):
+        assert key in m
+    from rerun.chunk import RrdReader
+
+    paths = {chunk.entity_path for chunk in RrdReader(str(rrd)).stream()}
+    assert {"/outputs/y1", "/switching/norm", "/inputs/u1", "/events"} <= paths
+
+
+@pytest.mark.parametrize(
+    "setup, args, message",
+    [
+        ("nan", ["design"], "A: expected finite numbers"),
+        ("492", ["design", "--region", "re_max=-2,re_min=-1"], "re_min"),
+        ("492", ["design", "--region", "bogus=1"], "bogus"),
+        ("672", ["design", "--method", "static"], "method='observer'"),
+        ("missing", ["analyze"], "cannot read the triple file"),
+        ("492", ["simulate-x0"], "--x0: expected"),
+    ],
+)
+def test_user_errors_exit_2_without_traceback(tmp_path, setup, args, message):
+    if setup == "nan":
+        path = tmp_path / "nan.json"
+        path.write_text(json.dumps({"A": [[float("nan"), 0], [0, 1]], "B": [[1], [0]], "C": [[1, 0]]}))
+    elif setup == "672":
+        path = thesis_triple("thesis-6.7.2").save(tmp_path / "t672.json")
+    elif setup == "missing":
+        path = tmp_path / "absent.json"
+    else:
+        path = thesis_triple("thesis-4.9.2").save(tmp_path / "t492.json")
+    if args[0] == "simulate-x0":
+        design = tmp_path / "d.json"
+        assert run_cli("design", str(path), "-o", str(design)).returncode == 0
+        proc = run_cli("simulate", str(design), "--x0", "1,a")
+    else:
+        out = ["-o", str(tmp_path / "o.json")] if args[0] == "design" else []
+        proc = run_cli(args[0], str(path), *args[1:], *out)
+    assert proc.returncode == 2, proc.stderr
+    assert message in proc.stderr
+    assert "Traceback" not in proc.stderr and proc.stderr.count("\n") == 1
