@@ -109,15 +109,16 @@ def design_N(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarray, *, alph
     """Design N for the reaching law (eq. 4.76, 4.81) by the trade-off of eq. C.8.
 
     L(N) ≤ 0 holds exactly only when FCA(I - NC) maps ker(FC) to zero. With W = FCA, the
-    family N(γ) = W⁺(W + γ FC)C⁺ gives FCA(I - NC) = W(I - C⁺C) - γ FC, so that
-    λmax(L(N(γ))) decays like 1/γ while ‖N‖ and the fastest closed-loop pole grow like γ.
-    γ is chosen to minimise J = λmax(L) + ρ‖N‖₂ (eq. C.8) over the γ that keep
+    family N(β, γ) = W⁺(βW + γ FC)C⁺ gives FCA(I - NC) = W(I - βC⁺C) - γ FC, so that
+    λmax(L(N)) decays like 1/γ while ‖N‖ and the fastest closed-loop pole grow like γ; β = 1
+    cancels the measured part of W (smallest λmax), β = 0 keeps the gain small.
+    (β, γ) are chosen to minimise J = λmax(L) + ρ‖N‖₂ (eq. C.8) over those that keep
     A - B(FCB)⁻¹G_l C Hurwitz with every |λ| ≤ max_pole. N = 0 is kept when it is as good.
 
     Returns
     -------
     dict
-        ``N``, ``G_l``, ``gamma``, ``lambda_max_L``, ``N_norm``, ``closed_loop_poles``, ``J``.
+        ``N``, ``G_l``, ``beta``, ``gamma``, ``lambda_max_L``, ``N_norm``, ``closed_loop_poles``, ``J``.
     """
     n, p = A.shape[0], C.shape[0]
     FC = F @ C
@@ -138,76 +139,99 @@ def design_N(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarray, *, alph
                 "closed_loop_poles": poles, "J": lam + rho_N * N_norm, "feasible": ok}
 
     best = evaluate(np.zeros((n, p)))
-    best["gamma"] = 0.0
+    best["gamma"], best["beta"] = 0.0, 0.0
     if not best["feasible"]:
         best["J"] = np.inf
     candidates = []
-    for g in np.geomspace(1e-4, max_pole * 4, 121):
-        ev = evaluate(N0 + g * N1)
-        ev["gamma"] = float(g)
-        candidates.append(ev)
-        if ev["feasible"] and ev["J"] < best["J"]:
-            best = ev
+    for beta in (1.0, 0.5, 0.0):
+        for g in np.geomspace(1e-4, max_pole * 4, 97):
+            ev = evaluate(beta * N0 + g * N1)
+            ev["gamma"], ev["beta"] = float(g), beta
+            candidates.append(ev)
+            if ev["feasible"] and ev["J"] < best["J"]:
+                best = ev
     if not np.isfinite(best["J"]):
-        fastest = min(candidates, key=lambda e: np.max(e["closed_loop_poles"].real))
+        hurwitz = [e for e in candidates if np.all(e["closed_loop_poles"].real < 0)]
+        if hurwitz:
+            slowest = min(float(np.max(np.abs(e["closed_loop_poles"]))) for e in hurwitz)
+            found = f"Hurwitz candidates exist but their fastest pole is at least {slowest:.3g} rad/s"
+        else:
+            least = min(float(np.max(e["closed_loop_poles"].real)) for e in candidates)
+            found = f"no candidate is Hurwitz (least unstable: max Re = {least:.3g})"
         raise DesignError(
             "no reaching gain N keeps the linear closed loop A - B(FCB)^-1 G_l C Hurwitz with "
-            f"|poles| <= max_pole={max_pole:g} rad/s (least unstable found: max Re = "
-            f"{np.max(fastest['closed_loop_poles'].real):.3g}); raise max_pole, raise alpha, or "
+            f"|poles| <= max_pole={max_pole:g} rad/s ({found}); raise max_pole, raise alpha, or "
             "move the sliding poles left"
         )
     if best["gamma"] > 0:
-        g_lo, g_hi = best["gamma"] / 1.06, best["gamma"] * 1.06
+        g_lo, g_hi, beta = best["gamma"] / 1.1, best["gamma"] * 1.1, best["beta"]
 
         def J_of(logg: float) -> float:
-            ev = evaluate(N0 + np.exp(logg) * N1)
+            ev = evaluate(beta * N0 + np.exp(logg) * N1)
             return float(ev["J"]) if ev["feasible"] else 1e300
 
         res = so.minimize_scalar(J_of, bounds=(np.log(g_lo), np.log(g_hi)), method="bounded",
                                  options={"xatol": 1e-4})
         if res.fun < best["J"]:
-            best = evaluate(N0 + np.exp(res.x) * N1)
-            best["gamma"] = float(np.exp(res.x))
+            best = evaluate(beta * N0 + np.exp(res.x) * N1)
+            best["gamma"], best["beta"] = float(np.exp(res.x)), beta
     best.pop("feasible")
     return best
+
+
+class _OutOfTimeError(Exception):
+    """Raised inside an objective when the polish's time budget is spent."""
+
+
+def _eigvec_condition(M: np.ndarray) -> float:
+    """K(W) of §4.6.2: 2-norm condition number of the unit-norm eigenvector matrix of M."""
+    _, W = np.linalg.eig(M)
+    W = W / np.linalg.norm(W, axis=0)
+    return float(np.linalg.cond(W))
 
 
 def _polish_K(cf: CanonicalForm, K0: np.ndarray, region: PoleRegion, *, gain_weight: float,
               time_budget_s: float) -> np.ndarray:
     """Refine K so that A11ˢ = A11 - A12 K C1 (zeros included) is as normal as possible.
 
-    Minimises log K(W) of A11ˢ + gain_weight ‖K‖_F² with the assignable poles
-    eig(Ã11 - A122 K C̃1) kept inside ``region``; returns K0 if nothing better is found.
+    Minimises log K(W) of A11ˢ + gain_weight ‖K‖_F² / max(‖K0‖_F, 1)² with the assignable poles
+    eig(Ã11 - A122 K C̃1) kept inside ``region`` (Nelder–Mead, stopped after ``time_budget_s``);
+    returns K0 if nothing better is found. The free block K2 of eq. 4.60, which the thesis sets
+    to zero, is part of the search: it moves no pole but changes the eigenvectors.
     """
     m, q = K0.shape
     if K0.size == 0 or cf.n - cf.m == 1:
         return K0
     A11t, A122, C1t = cf.A11_tilde, cf.A122, cf.C1_tilde
-    K0_norm = max(float(np.linalg.norm(K0)), 1.0)
+    K0_norm2 = max(float(np.sum(K0**2)), 1.0)
+    deadline = time.perf_counter() + time_budget_s
+    best = {"J": np.inf, "k": K0.ravel().copy()}
 
     def cost(k: np.ndarray) -> float:
+        if time.perf_counter() > deadline:
+            raise _OutOfTimeError
         K = k.reshape(m, q)
         if A11t.size:
             viol = region.violation(np.linalg.eigvals(A11t - A122 @ K @ C1t))
             if np.any(viol > 0):
                 return 1e6 * (1.0 + float(np.sum(viol)))
-        kw = robustness_measures(cf.sliding_matrix(K)).K_W
-        if not np.isfinite(kw):
-            return 1e6
-        return float(np.log(kw) + gain_weight * np.sum(K**2) / K0_norm**2)
+        kw = _eigvec_condition(cf.sliding_matrix(K))
+        J = float(np.log(kw) + gain_weight * np.sum(K**2) / K0_norm2) if np.isfinite(kw) else 1e6
+        if J < best["J"]:
+            best["J"], best["k"] = J, k.copy()
+        return J
 
-    start = time.perf_counter()
-    best_k, best_J = K0.ravel(), cost(K0.ravel())
-    for _ in range(3):
-        if time.perf_counter() - start > time_budget_s:
-            break
-        res = so.minimize(cost, best_k, method="Nelder-Mead",
-                          options={"maxfev": 400 * K0.size, "xatol": 1e-8, "fatol": 1e-10})
-        if res.fun < best_J - 1e-12:
-            best_k, best_J = res.x, float(res.fun)
-        else:
-            break
-    return best_k.reshape(m, q)
+    cost(K0.ravel())
+    try:
+        for _ in range(3):
+            J_before = best["J"]
+            so.minimize(cost, best["k"], method="Nelder-Mead",
+                        options={"maxfev": 400 * K0.size, "xatol": 1e-8, "fatol": 1e-10})
+            if best["J"] > J_before - 1e-9:
+                break
+    except _OutOfTimeError:
+        pass
+    return best["k"].reshape(m, q)
 
 
 def design_static(triple: DesignTriple, options: StaticOptions | None = None) -> SMCDesign:
@@ -302,6 +326,7 @@ def design_static(triple: DesignTriple, options: StaticOptions | None = None) ->
         "lambda_max_L": reach["lambda_max_L"],
         "N_norm": reach["N_norm"],
         "N_gamma": reach["gamma"],
+        "N_beta": reach["beta"],
         "rho_N": opts.rho_N,
         "max_pole": opts.max_pole,
         "closed_loop_poles": complex_pairs(np.sort_complex(cl_poles)),
