@@ -1069,7 +1069,7 @@ def place_output_feedback(
     *,
     seed: int = 0,
     gain_weight: float = 1e-4,
-    max_iter: int = 60,
+    max_iter: int = 40,
     time_budget_s: float = 5.0,
     n_starts: int = 2,
 ) -> OutputFeedbackPlacement:
@@ -1085,7 +1085,9 @@ def place_output_feedback(
     pole-placement gain when rank C = n (state feedback in disguise) or rank B = n (its dual),
     zero, the best method-1 gain and ``n_starts`` seeded random gains. When rank B = rank C = n
     any closed loop is reachable and the nearest symmetric matrix with spectrum in the region
-    is assigned exactly (:math:`K(W) = 1`).
+    is assigned exactly (:math:`K(W) = 1`). If no start reaches the region, up to
+    ``4 * n_starts`` seeded characteristic-polynomial assignments (in-region targets) are tried
+    as rescue starts before :class:`RegionError` is raised.
 
     Parameters
     ----------
@@ -1155,7 +1157,7 @@ def place_state_feedback(
     beta: float = 1.0,
     seed: int = 0,
     gain_weight: float = 1e-4,
-    max_iter: int = 60,
+    max_iter: int = 40,
     time_budget_s: float = 5.0,
     n_starts: int = 2,
 ) -> StateFeedbackPlacement:
@@ -1213,7 +1215,7 @@ def place_state_feedback(
         res = None if B1m is None else float(np.linalg.norm(B1m))
         return StateFeedbackPlacement(K, _frozen(np.zeros(0, complex)), robustness_measures(Am),
                                       res, "normal_lyapunov", region)
-    prob = _Problem(Am, Bm, np.eye(n), region, float(gain_weight), float(alpha) or 1.0, B1m, B2m,
+    prob = _Problem(Am, Bm, np.eye(n), region, float(gain_weight), float(alpha), B1m, B2m,
                     float(beta) if B1m is not None else 0.0)
     cands = _search(prob, seed=seed, max_iter=int(max_iter), time_budget_s=time_budget_s,
                     n_starts=int(n_starts))

@@ -1,0 +1,590 @@
+"""Aircraft catalogue: one TOML file per aircraft, validated strictly on load.
+
+A catalogue file (``aircraft/<name>.toml``) says which JSBSim model to load, which properties to
+set before trimming, which control inputs and measured outputs exist (JSBSim property, unit,
+limits, rate limits), which *channels* (state, input and output subsets) are linearised, and the
+default flight points. Unknown keys and missing fields are errors that name the file and the key.
+
+Schema (``*`` marks required keys)::
+
+    [aircraft]
+    name*           catalogue name, e.g. "f16"
+    model*          JSBSim model name (a directory of jsbsim's aircraft/)
+    description     free text
+    dt_s            JSBSim time step, s (default 1/120); set before the model is loaded
+    settle_frames   frames run with integration suspended after each state write (default 3)
+    engine_steady_state   call propulsion steady state after each state write (default true)
+
+    [properties]    JSBSim property = value, applied after load and before trim, in order
+
+    [fcs]
+    in_plant        true: the model's own flight control system is part of the plant (default)
+    bypass          {property = value} that take the FCS out of the plant (used when fcs="bypass")
+    description     what the two choices mean for this aircraft
+
+    [spinup]        optional ground run before the flight IC (rotorcraft)
+    duration_s*, agl_ft*, properties
+
+    [trim]
+    method          "fgtrim" | "least_squares" | "auto" (FGTrim, then least squares; default)
+    fgtrim_mode     JSBSim trim mode for straight flight (default 1, full)
+    tolerance       largest accepted |residual acceleration|, ft/s^2 and rad/s^2 (default 1e-3)
+    moment_scale    weight of angular accelerations in the least-squares residual (default 30)
+    attitude_limit_deg   bound on theta and phi in the least-squares trim (default 45)
+    theta_guess_deg      first guess of theta - gamma in the least-squares trim (default 2)
+    alpha_limit_deg      a trim needing a larger |alpha| is rejected as too slow (default 30)
+    [[trim.controls]]    the properties the least-squares trim adjusts:
+        property*, min*, max*, guess (default mid-range), guess_property, mirror
+
+    [inputs.<name>]
+    property*       JSBSim property a controller writes
+    unit*           e.g. "norm", "rad"
+    min*, max*      limits, in unit
+    rate_limit*     rate limit, unit/s
+    step            linearisation step, unit (default 1e-3 of the range)
+    mirror          more properties written with the same value (e.g. the second throttle)
+    description
+
+    [outputs.<name>]
+    property*       JSBSim property the output reads (y = scale * property)
+    unit*
+    scale           default 1
+    description
+
+    [channels.<name>]
+    states*         names from :data:`STATE_UNITS`
+    inputs*, outputs*   names from [inputs] and [outputs]
+    reduce_order    optional model-reduction order (see :func:`flightsmc.flight.linearise.reduce_triple`)
+    reduce_method   "balanced" (truncation, default) | "residualise"
+    fcs             "in_plant" | "bypass" (default: [fcs].in_plant)
+    steps           {state = step} overriding the default linearisation steps (state's unit)
+    nonsmooth       "raise" (default) | "secant": what a failed step-halving check does
+    description
+
+    [flight_points]
+    default*        list of flight-point strings (see :mod:`flightsmc.flight.flightpoint`)
+    envelope        a default grid string
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..errors import AircraftError, FlightPointError
+from .flightpoint import FlightPoint, parse_flight_point, parse_grid
+
+__all__ = [
+    "STATE_UNITS",
+    "CATALOGUE_DIR",
+    "InputSpec",
+    "OutputSpec",
+    "TrimControl",
+    "TrimSpec",
+    "FcsSpec",
+    "SpinupSpec",
+    "Channel",
+    "Aircraft",
+    "catalogue",
+    "load_aircraft",
+]
+
+STATE_UNITS: dict[str, str] = {
+    "u": "ft/s",
+    "v": "ft/s",
+    "w": "ft/s",
+    "vt": "ft/s",
+    "alpha": "rad",
+    "beta": "rad",
+    "p": "rad/s",
+    "q": "rad/s",
+    "r": "rad/s",
+    "phi": "rad",
+    "theta": "rad",
+    "psi": "rad",
+    "h": "ft",
+}
+"""States a channel may name, with their units: body velocities u, v, w; true airspeed vt,
+angle of attack alpha and sideslip beta (an alternative to u, v, w); body rates p, q, r; Euler
+angles phi, theta, psi; altitude h. A channel must not mix vt/alpha/beta with u/v/w."""
+
+CATALOGUE_DIR = Path(os.environ.get("FLIGHTSMC_AIRCRAFT_DIR", Path(__file__).resolve().parents[2] / "aircraft"))
+"""Directory searched for ``<name>.toml`` when an aircraft is given by name
+(``$FLIGHTSMC_AIRCRAFT_DIR`` overrides the repository's ``aircraft/``)."""
+
+FCS_CHOICES = ("in_plant", "bypass")
+
+
+@dataclass(frozen=True)
+class InputSpec:
+    """A control input: the JSBSim property a controller writes, its unit and limits."""
+
+    name: str
+    property: str
+    unit: str
+    min: float
+    max: float
+    rate_limit: float
+    step: float
+    mirror: tuple[str, ...] = ()
+    description: str = ""
+
+    @property
+    def properties(self) -> tuple[str, ...]:
+        """Every property written with this input's value (the main one first)."""
+        return (self.property,) + self.mirror
+
+
+@dataclass(frozen=True)
+class OutputSpec:
+    """A measured output ``y = scale * property``."""
+
+    name: str
+    property: str
+    unit: str
+    scale: float = 1.0
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class TrimControl:
+    """A property the least-squares trim adjusts, with its bounds and first guess."""
+
+    property: str
+    min: float
+    max: float
+    guess: float
+    guess_property: str | None = None
+    mirror: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class TrimSpec:
+    """How an aircraft is trimmed (see the module docstring for the keys)."""
+
+    method: str = "auto"
+    fgtrim_mode: int = 1
+    tolerance: float = 1e-3
+    moment_scale: float = 30.0
+    attitude_limit_deg: float = 45.0
+    theta_guess_deg: float = 2.0
+    alpha_limit_deg: float = 30.0
+    controls: tuple[TrimControl, ...] = ()
+
+
+@dataclass(frozen=True)
+class FcsSpec:
+    """Whether the model's own flight control system is part of the plant, and how to bypass it."""
+
+    in_plant: bool = True
+    bypass: Mapping[str, float] = field(default_factory=dict)
+    description: str = ""
+
+    @property
+    def default(self) -> str:
+        """``"in_plant"`` or ``"bypass"``."""
+        return "in_plant" if self.in_plant else "bypass"
+
+
+@dataclass(frozen=True)
+class SpinupSpec:
+    """A ground run before the flight IC (rotor spin-up): duration, s; height above ground, ft."""
+
+    duration_s: float
+    agl_ft: float
+    properties: Mapping[str, float] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Channel:
+    """A named subset of states, inputs and outputs that is linearised into one design triple."""
+
+    name: str
+    states: tuple[str, ...]
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    reduce_order: int | None = None
+    reduce_method: str = "balanced"
+    fcs: str | None = None
+    steps: Mapping[str, float] = field(default_factory=dict)
+    nonsmooth: str = "raise"
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class Aircraft:
+    """A validated catalogue entry. Build with :func:`load_aircraft`."""
+
+    name: str
+    model: str
+    path: Path
+    description: str
+    dt_s: float
+    settle_frames: int
+    engine_steady_state: bool
+    properties: Mapping[str, float]
+    fcs: FcsSpec
+    spinup: SpinupSpec | None
+    trim: TrimSpec
+    inputs: Mapping[str, InputSpec]
+    outputs: Mapping[str, OutputSpec]
+    channels: Mapping[str, Channel]
+    flight_points: tuple[FlightPoint, ...]
+    envelope: str | None = None
+
+    def channel(self, name: str | Channel) -> Channel:
+        """The channel called ``name``.
+
+        Raises
+        ------
+        AircraftError
+            If the aircraft has no such channel; the message lists the channels it has.
+        """
+        if isinstance(name, Channel):
+            return name
+        if name not in self.channels:
+            raise AircraftError(
+                f"{self.path}: aircraft {self.name!r} has no channel {name!r}; "
+                f"its channels are {sorted(self.channels)}"
+            )
+        return self.channels[name]
+
+    def input_properties(self, channel: str | Channel) -> dict[str, str]:
+        """``{input name: JSBSim property a controller writes}`` for a channel, in input order."""
+        ch = self.channel(channel)
+        return {name: self.inputs[name].property for name in ch.inputs}
+
+    def output_properties(self, channel: str | Channel) -> dict[str, str]:
+        """``{output name: JSBSim property it reads}`` for a channel, in output order."""
+        ch = self.channel(channel)
+        return {name: self.outputs[name].property for name in ch.outputs}
+
+    def fcs_properties(self, fcs: str | None) -> dict[str, float]:
+        """The properties applied for an FCS choice (``bypass`` settings, or none).
+
+        Raises
+        ------
+        AircraftError
+            On an unknown choice, or ``"bypass"`` when the aircraft has no bypass.
+        """
+        choice = self.fcs.default if fcs is None else fcs
+        if choice not in FCS_CHOICES:
+            raise AircraftError(f"fcs={choice!r}: expected one of {list(FCS_CHOICES)}")
+        if choice == "in_plant":
+            return {}
+        if not self.fcs.bypass:
+            raise AircraftError(
+                f"{self.path}: aircraft {self.name!r} defines no [fcs].bypass properties, so "
+                "fcs='bypass' is not available; use fcs='in_plant'"
+            )
+        return dict(self.fcs.bypass)
+
+
+# --------------------------------------------------------------------------------------------
+# Validation helpers
+# --------------------------------------------------------------------------------------------
+_REQ = object()
+
+
+class _Table:
+    """Strict reader of one TOML table: every key must be known, required keys present."""
+
+    def __init__(self, data: Any, where: str, path: Path):
+        self.path = path
+        self.where = where
+        if not isinstance(data, Mapping):
+            self.fail(f"expected a table, got {type(data).__name__}")
+        self.data = data
+        self.used: set[str] = set()
+
+    def fail(self, msg: str) -> None:
+        raise AircraftError(f"{self.path}: [{self.where}]: {msg}")
+
+    def get(self, key: str, kind: type | tuple[type, ...], default: Any = _REQ) -> Any:
+        self.used.add(key)
+        if key not in self.data:
+            if default is _REQ:
+                self.fail(f"missing key {key!r}")
+            return default
+        value = self.data[key]
+        kinds = kind if isinstance(kind, tuple) else (kind,)
+        if float in kinds and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if isinstance(value, bool) and bool not in kinds:
+            self.fail(f"key {key!r}: expected {_kind_name(kinds)}, got a boolean")
+        if not isinstance(value, kinds):
+            self.fail(f"key {key!r}: expected {_kind_name(kinds)}, got {type(value).__name__} {value!r}")
+        return value
+
+    def table(self, key: str, default: Any = _REQ) -> _Table | None:
+        self.used.add(key)
+        if key not in self.data:
+            if default is _REQ:
+                self.fail(f"missing table {key!r}")
+            return None
+        top = self.where == "top level"
+        return _Table(self.data[key], key if top else f"{self.where}.{key}", self.path)
+
+    def strings(self, key: str, default: Any = _REQ) -> tuple[str, ...]:
+        value = self.get(key, list, default)
+        if value is default and default is not _REQ:
+            return tuple(default)
+        if not all(isinstance(v, str) and v for v in value):
+            self.fail(f"key {key!r}: expected a list of non-empty strings, got {value!r}")
+        return tuple(value)
+
+    def numbers_map(self, key: str | None = None) -> dict[str, float]:
+        data = self.data if key is None else self.get(key, dict, {})
+        out = {}
+        for k, v in data.items():
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                self.fail(f"property {k!r}: expected a number, got {v!r}")
+            out[str(k)] = float(v)
+        if key is None:
+            self.used.update(data)
+        return out
+
+    def done(self) -> None:
+        unknown = sorted(set(self.data) - self.used)
+        if unknown:
+            self.fail(f"unknown key {unknown[0]!r}; allowed keys are {sorted(self.used)}")
+
+
+def _kind_name(kinds: tuple[type, ...]) -> str:
+    names = {str: "a string", float: "a number", int: "an integer", bool: "true/false",
+             list: "a list", dict: "a table"}
+    return " or ".join(names.get(k, k.__name__) for k in kinds)
+
+
+def _input(name: str, t: _Table) -> InputSpec:
+    lo, hi = t.get("min", float), t.get("max", float)
+    if not lo < hi:
+        t.fail(f"min={lo} must be below max={hi}")
+    rate = t.get("rate_limit", float)
+    if rate <= 0:
+        t.fail(f"rate_limit={rate} must be positive (unit/s)")
+    step = t.get("step", float, 1e-3 * (hi - lo))
+    if step <= 0:
+        t.fail(f"step={step} must be positive")
+    spec = InputSpec(
+        name=name, property=t.get("property", str), unit=t.get("unit", str), min=lo, max=hi,
+        rate_limit=rate, step=step, mirror=t.strings("mirror", ()),
+        description=t.get("description", str, ""),
+    )
+    t.done()
+    return spec
+
+
+def _output(name: str, t: _Table) -> OutputSpec:
+    spec = OutputSpec(
+        name=name, property=t.get("property", str), unit=t.get("unit", str),
+        scale=t.get("scale", float, 1.0), description=t.get("description", str, ""),
+    )
+    if spec.scale == 0:
+        t.fail("scale must not be zero")
+    t.done()
+    return spec
+
+
+def _channel(name: str, t: _Table, inputs: Mapping[str, InputSpec],
+             outputs: Mapping[str, OutputSpec]) -> Channel:
+    states, ins, outs = t.strings("states"), t.strings("inputs"), t.strings("outputs")
+    for label, names, pool in (("states", states, STATE_UNITS), ("inputs", ins, inputs),
+                               ("outputs", outs, outputs)):
+        if not names:
+            t.fail(f"key {label!r}: expected at least one name")
+        for n in names:
+            if n not in pool:
+                t.fail(f"key {label!r}: unknown name {n!r}; known are {sorted(pool)}")
+        if len(set(names)) != len(names):
+            t.fail(f"key {label!r}: duplicate names in {list(names)}")
+    if {"vt", "alpha", "beta"} & set(states) and {"u", "v", "w"} & set(states):
+        t.fail("key 'states': mixes wind-axis (vt, alpha, beta) and body (u, v, w) velocity "
+               "states; choose one set")
+    order = t.get("reduce_order", int, None)
+    if order is not None and not 0 < order < len(states):
+        t.fail(f"reduce_order={order} must be between 1 and {len(states) - 1}")
+    method = t.get("reduce_method", str, "balanced")
+    if method not in ("balanced", "residualise"):
+        t.fail(f"reduce_method={method!r}: expected 'balanced' or 'residualise'")
+    fcs = t.get("fcs", str, None)
+    if fcs is not None and fcs not in FCS_CHOICES:
+        t.fail(f"fcs={fcs!r}: expected one of {list(FCS_CHOICES)}")
+    steps = t.numbers_map("steps")
+    for key, value in steps.items():
+        if key not in states:
+            t.fail(f"key 'steps': {key!r} is not a state of the channel {list(states)}")
+        if value <= 0:
+            t.fail(f"key 'steps': step of {key!r} must be positive")
+    nonsmooth = t.get("nonsmooth", str, "raise")
+    if nonsmooth not in ("raise", "secant"):
+        t.fail(f"nonsmooth={nonsmooth!r}: expected 'raise' or 'secant'")
+    ch = Channel(name=name, states=states, inputs=ins, outputs=outs, reduce_order=order,
+                 reduce_method=method, fcs=fcs, steps=steps, nonsmooth=nonsmooth,
+                 description=t.get("description", str, ""))
+    t.done()
+    return ch
+
+
+def _trim(t: _Table | None) -> TrimSpec:
+    if t is None:
+        return TrimSpec()
+    method = t.get("method", str, "auto")
+    if method not in ("fgtrim", "least_squares", "auto"):
+        t.fail(f"method={method!r}: expected 'fgtrim', 'least_squares' or 'auto'")
+    raw = t.get("controls", list, [])
+    controls = []
+    for i, item in enumerate(raw):
+        c = _Table(item, f"{t.where}.controls[{i}]", t.path)
+        lo, hi = c.get("min", float), c.get("max", float)
+        if not lo < hi:
+            c.fail(f"min={lo} must be below max={hi}")
+        guess = c.get("guess", float, 0.5 * (lo + hi))
+        if not lo <= guess <= hi:
+            c.fail(f"guess={guess} is outside [{lo}, {hi}]")
+        controls.append(TrimControl(property=c.get("property", str), min=lo, max=hi, guess=guess,
+                                    guess_property=c.get("guess_property", str, None),
+                                    mirror=c.strings("mirror", ())))
+        c.done()
+    if method != "fgtrim" and not controls:
+        t.fail(f"method={method!r} needs [[trim.controls]] for the least-squares trim")
+    spec = TrimSpec(method=method, fgtrim_mode=t.get("fgtrim_mode", int, 1),
+                    tolerance=t.get("tolerance", float, 1e-3),
+                    moment_scale=t.get("moment_scale", float, 30.0),
+                    attitude_limit_deg=t.get("attitude_limit_deg", float, 45.0),
+                    theta_guess_deg=t.get("theta_guess_deg", float, 2.0),
+                    alpha_limit_deg=t.get("alpha_limit_deg", float, 30.0),
+                    controls=tuple(controls))
+    if spec.tolerance <= 0:
+        t.fail("tolerance must be positive")
+    t.done()
+    return spec
+
+
+def _parse(data: Mapping[str, Any], path: Path) -> Aircraft:
+    top = _Table(data, "", path)
+    top.where = "top level"
+    head = top.table("aircraft")
+    name = head.get("name", str)
+    model = head.get("model", str)
+    description = head.get("description", str, "")
+    dt_s = head.get("dt_s", float, 1.0 / 120.0)
+    if not 0 < dt_s <= 0.1:
+        head.fail(f"dt_s={dt_s} must be in (0, 0.1] s")
+    settle = head.get("settle_frames", int, 3)
+    if settle < 1:
+        head.fail("settle_frames must be at least 1")
+    steady = head.get("engine_steady_state", bool, True)
+    head.done()
+
+    props_t = top.table("properties", None)
+    properties = props_t.numbers_map() if props_t is not None else {}
+    if props_t is not None:
+        props_t.done()
+
+    fcs_t = top.table("fcs", None)
+    if fcs_t is None:
+        fcs = FcsSpec()
+    else:
+        fcs = FcsSpec(in_plant=fcs_t.get("in_plant", bool, True), bypass=fcs_t.numbers_map("bypass"),
+                      description=fcs_t.get("description", str, ""))
+        fcs_t.done()
+        if not fcs.in_plant and not fcs.bypass:
+            fcs_t.fail("in_plant=false needs bypass properties")
+
+    spin_t = top.table("spinup", None)
+    spinup = None
+    if spin_t is not None:
+        spinup = SpinupSpec(duration_s=spin_t.get("duration_s", float), agl_ft=spin_t.get("agl_ft", float),
+                            properties=spin_t.numbers_map("properties"))
+        spin_t.done()
+
+    trim = _trim(top.table("trim", None))
+
+    inputs_t = top.table("inputs")
+    inputs = {}
+    for key in inputs_t.data:
+        inputs[key] = _input(key, inputs_t.table(key))
+    inputs_t.done()
+    if not inputs:
+        inputs_t.fail("expected at least one input")
+
+    outputs_t = top.table("outputs")
+    outputs = {}
+    for key in outputs_t.data:
+        outputs[key] = _output(key, outputs_t.table(key))
+        if key in STATE_UNITS and outputs[key].unit != STATE_UNITS[key]:
+            outputs_t.fail(f"output {key!r} shares a state's name but has unit {outputs[key].unit!r}, "
+                           f"not {STATE_UNITS[key]!r}; rename it or fix the unit")
+    outputs_t.done()
+    if not outputs:
+        outputs_t.fail("expected at least one output")
+
+    ch_t = top.table("channels")
+    channels = {key: _channel(key, ch_t.table(key), inputs, outputs) for key in list(ch_t.data)}
+    ch_t.done()
+    if not channels:
+        ch_t.fail("expected at least one channel")
+
+    fp_t = top.table("flight_points")
+    points = []
+    for text in fp_t.strings("default"):
+        try:
+            points.append(parse_flight_point(text))
+        except FlightPointError as exc:
+            fp_t.fail(f"key 'default': {exc}")
+    envelope = fp_t.get("envelope", str, None)
+    if envelope is not None:
+        try:
+            parse_grid(envelope)
+        except FlightPointError as exc:
+            fp_t.fail(f"key 'envelope': {exc}")
+    fp_t.done()
+    top.done()
+
+    return Aircraft(name=name, model=model, path=path, description=description, dt_s=dt_s,
+                    settle_frames=settle, engine_steady_state=steady, properties=properties,
+                    fcs=fcs, spinup=spinup, trim=trim, inputs=inputs, outputs=outputs,
+                    channels=channels, flight_points=tuple(points), envelope=envelope)
+
+
+def catalogue(directory: str | Path | None = None) -> list[str]:
+    """Names of the aircraft in the catalogue directory (``aircraft/*.toml``)."""
+    d = Path(directory) if directory is not None else CATALOGUE_DIR
+    return sorted(p.stem for p in d.glob("*.toml"))
+
+
+def load_aircraft(source: str | Path | Aircraft) -> Aircraft:
+    """Load and validate a catalogue file, given by path or by name (``"f16"``).
+
+    Parameters
+    ----------
+    source : str or Path or Aircraft
+        A path to a ``.toml`` file, or the name of a file in :data:`CATALOGUE_DIR`.
+
+    Raises
+    ------
+    AircraftError
+        If the file does not exist (the message lists the catalogue), is not TOML, or breaks
+        the schema (the message names the file and the key). The JSBSim model itself is only
+        checked when a session is opened (:func:`flightsmc.flight.fdm.new_session`).
+    """
+    if isinstance(source, Aircraft):
+        return source
+    path = Path(source)
+    if path.suffix != ".toml" and not path.exists():
+        path = CATALOGUE_DIR / f"{source}.toml"
+    if not path.is_file():
+        raise AircraftError(
+            f"unknown aircraft {str(source)!r}: no file {path}; the catalogue in {CATALOGUE_DIR} "
+            f"has {catalogue()}"
+        )
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise AircraftError(f"{path}: not valid TOML ({exc})") from None
+    return _parse(data, path)
