@@ -102,15 +102,14 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         Path(args.metrics).write_text(json.dumps(m, indent=1) + "\n")
         print(f"wrote {args.metrics}")
     if args.rrd:
-        from .record import write_recording
+        from .record import RunRecord, write_recording
 
-        write_recording(
-            args.rrd, t=run.t,
-            outputs={n: run.y[:, i] for i, n in enumerate(run.outputs)},
-            inputs={n: run.u[:, i] for i, n in enumerate(run.inputs)},
-            s=run.s, delta=run.delta,
+        record = RunRecord(
+            t=run.t, outputs={n: run.y[:, i] for i, n in enumerate(run.outputs)},
+            inputs={n: run.u[:, i] for i, n in enumerate(run.inputs)}, s=run.s, delta=run.delta,
             events=_events(run), title=f"{design.method} design on {Path(args.plant or args.design).name}",
         )
+        write_recording(args.rrd, record)
         print(f"wrote {args.rrd} (view with: rerun {args.rrd})")
     return 1 if m["diverged"] else 0
 

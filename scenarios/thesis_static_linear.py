@@ -19,7 +19,7 @@ from pathlib import Path
 
 from flightsmc.errors import FlightSmcError
 from flightsmc.linear_sim import LinearRun, perturbed_plant, simulate_linear
-from flightsmc.record import write_recording
+from flightsmc.record import RunRecord, write_recording
 from flightsmc.smc.static import StaticOptions, design_static
 from flightsmc.triple import DesignTriple
 
@@ -38,9 +38,9 @@ def record(run: LinearRun, path: Path, title: str) -> None:
         events.append((m["reach_time_s"], "INFO", f"||s|| entered the boundary layer (delta={run.delta:g})"))
     events.append((float(run.t[-1]), "ERROR" if m["diverged"] else "INFO",
                    "diverged" if m["diverged"] else "end of run"))
-    write_recording(path, t=run.t, outputs={n: run.y[:, i] for i, n in enumerate(run.outputs)},
-                    inputs={n: run.u[:, i] for i, n in enumerate(run.inputs)}, s=run.s, delta=run.delta,
-                    events=events, title=title)
+    write_recording(path, RunRecord(t=run.t, outputs={n: run.y[:, i] for i, n in enumerate(run.outputs)},
+                                    inputs={n: run.u[:, i] for i, n in enumerate(run.inputs)}, s=run.s,
+                                    delta=run.delta, events=events, title=title))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -52,7 +52,7 @@ def test_design_then_simulate_writes_json_metrics_and_rrd(triple_492, tmp_path, 
     from rerun.chunk import RrdReader
 
     paths = {chunk.entity_path for chunk in RrdReader(str(rrd)).stream()}
-    assert {"/outputs/y1", "/switching/norm", "/inputs/u1", "/events"} <= paths
+    assert {"/outputs/y1/measured", "/switching/norm", "/inputs/u1/applied", "/events"} <= paths
 
 
 @pytest.mark.parametrize(
