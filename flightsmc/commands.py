@@ -24,31 +24,55 @@ def parse_vector(text: str, name: str) -> np.ndarray:
     return np.array(values)
 
 
-def design_triple(triple, *, method: str = "auto", region: str | None = None, **gains):
+_DESIGNERS = {
+    "static": ("flightsmc.smc.static", "StaticOptions", "design_static"),
+    "compensator": ("flightsmc.smc.compensator", "CompensatorOptions", "design_compensator"),
+    "observer": ("flightsmc.smc.observer", "ObserverOptions", "design_observer"),
+}
+
+
+def design_triple(triple, *, method: str = "auto", region: str | None = None,
+                  compensator_order: int | None = None, **options):
     """Design for ``triple`` with ``method`` (``auto`` picks the analysis's recommendation).
+
+    ``region`` is pole-region text (``re_max=-0.5,abs_max=20``); ``compensator_order`` asks for a
+    compensator of that order (and implies ``method="compensator"`` under ``auto``); other keyword
+    options go to the method's options dataclass (``None`` values are left at their defaults).
 
     Raises
     ------
     StructureError, RegionError, DesignError
-        From the chosen design; ``auto`` on a triple no implemented method can handle.
+        From the chosen design; an option the method does not take; ``auto`` on a triple no
+        method can handle.
     """
+    import dataclasses
+    import importlib
+
     from .analysis import analyze
     from .robust import PoleRegion
-    from .smc.static import StaticOptions, design_static
 
     if method == "auto":
         an = analyze(triple)
-        method = an.method
+        method = "compensator" if compensator_order is not None and an.method == "static" else an.method
         if method == "none":
             raise DesignError(f"no design method applies: {an.reason}")
-    if method != "static":
-        raise DesignError(
-            f"method {method!r} is not available in this version (only 'static'); "
-            "the analysis says why static may not apply: run `flightsmc analyze`"
-        )
-    opts = StaticOptions(region=PoleRegion.parse(region) if region else None,
-                         **{k: v for k, v in gains.items() if v is not None})
-    return design_static(triple, opts)
+    if method not in _DESIGNERS:
+        raise DesignError(f"method must be one of auto, {', '.join(_DESIGNERS)}; got {method!r}")
+    module_name, options_name, function_name = _DESIGNERS[method]
+    module = importlib.import_module(module_name)
+    options_cls = getattr(module, options_name)
+    accepted = {f.name for f in dataclasses.fields(options_cls)}
+    given = {k: v for k, v in options.items() if v is not None}
+    if region:
+        given["region"] = PoleRegion.parse(region)
+    if compensator_order is not None:
+        if method != "compensator":
+            raise DesignError(f"--compensator-order applies to method 'compensator', not {method!r}")
+        given["order"] = compensator_order
+    unknown = sorted(set(given) - accepted)
+    if unknown:
+        raise DesignError(f"method {method!r} takes no option(s) {unknown}; it takes {sorted(accepted)}")
+    return getattr(module, function_name)(triple, options_cls(**given))
 
 
 def _cmd_analyze(args: argparse.Namespace) -> int:
@@ -70,7 +94,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
     triple = load_triple(args.triple)
     design = design_triple(triple, method=args.method, region=args.region, alpha=args.alpha,
                            delta=args.delta, K_f=args.K_f, K_g=args.K_g, K_a=args.K_a,
-                           max_pole=args.max_pole, rho_N=args.rho_N)
+                           max_pole=args.max_pole, rho_N=args.rho_N, compensator_order=args.compensator_order)
     design.save(args.output)
     print(f"method: {design.method} - {design.info.get('reason', '')}")
     poles = ", ".join(f"{p.real:.4g}{p.imag:+.4g}j" for p in design.sliding_poles)
@@ -78,9 +102,11 @@ def _cmd_design(args: argparse.Namespace) -> int:
     rob = design.robustness
     if rob:
         print("robustness of the sliding matrix: " + "  ".join(f"{k}={v:.4g}" for k, v in rob.items()))
-    print(f"lambda_max(L(N)) = {design.info['lambda_max_L']:.4g}   ||N|| = {design.info['N_norm']:.4g}")
-    cl = max(abs(complex(*p)) for p in design.info["closed_loop_poles"])
-    print(f"fastest closed-loop pole |lambda| = {cl:.4g} rad/s (max_pole {design.info['max_pole']:g})")
+    if "lambda_max_L" in design.info:
+        print(f"lambda_max(L(N)) = {design.info['lambda_max_L']:.4g}   ||N|| = {design.info['N_norm']:.4g}")
+    if design.info.get("closed_loop_poles"):
+        cl = max(abs(complex(*p)) for p in design.info["closed_loop_poles"])
+        print(f"fastest closed-loop pole |lambda| = {cl:.4g} rad/s")
     print(f"wrote {args.output}")
     return 0
 
@@ -145,6 +171,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--max-pole", dest="max_pole", type=float,
                    help="bound on |lambda| of the linear closed loop [rad/s] (default 30)")
     p.add_argument("--rho-N", dest="rho_N", type=float, help="weight on ||N|| in eq. C.8")
+    p.add_argument("--compensator-order", dest="compensator_order", type=int,
+                   help="compensator order q (Chapter 5); also on triples where static design works")
     p.add_argument("-o", "--output", default="design.json", help="design JSON to write")
     p.set_defaults(func=_cmd_design)
 

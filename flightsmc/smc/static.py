@@ -63,6 +63,14 @@ class StaticOptions:
         Bound on |λ| of the linear closed loop A - B(FCB)⁻¹G_l C [rad/s].
     seed : int
         Seed of the robust placement's multi-start.
+    reach_rate : float, optional
+        Least rate γ + α/2 of the reaching dynamics [1/s]; default three times the fastest
+        sliding pole (|λ|), capped at max_pole / 3.
+    F2 : {"inverse_B2", "identity"}
+        The scaling F2 of eq. 4.31. It moves no sliding pole; ``inverse_B2`` (default) gives
+        FCB = I, which minimises k = ||FC|| ||(FCB)⁻¹|| over the two choices and so admits the
+        largest matched-uncertainty bound K_g < 1/k (eq. 4.80) on badly scaled inputs; the thesis
+        takes ``identity``.
     """
 
     region: PoleRegion | None = None
@@ -74,14 +82,20 @@ class StaticOptions:
     rho_N: float = 1e-3
     max_pole: float = DEFAULT_MAX_POLE
     seed: int = 0
+    reach_rate: float | None = None
+    F2: str = "inverse_B2"
 
     def __post_init__(self) -> None:
+        if self.F2 not in ("inverse_B2", "identity"):
+            raise DesignError(f"F2 must be 'inverse_B2' or 'identity', got {self.F2!r}")
         for name in ("alpha", "K_f", "K_g", "K_a", "rho_N"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value >= 0):
                 raise DesignError(f"{name} must be a finite number >= 0, got {value}")
         if not (np.isfinite(self.delta) and self.delta > 0):
             raise DesignError(f"delta (boundary layer of eq. 2.33) must be > 0, got {self.delta}")
+        if self.reach_rate is not None and not (np.isfinite(self.reach_rate) and self.reach_rate >= 0):
+            raise DesignError(f"reach_rate must be a finite number >= 0 1/s, got {self.reach_rate}")
         if not (np.isfinite(self.max_pole) and self.max_pole > 0):
             raise DesignError(f"max_pole must be > 0 rad/s, got {self.max_pole}")
 
@@ -105,7 +119,7 @@ def closed_loop_matrix(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarra
 
 
 def design_N(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarray, *, alpha: float,
-             rho_N: float, max_pole: float) -> dict[str, object]:
+             rho_N: float, max_pole: float, min_rate: float = 0.0) -> dict[str, object]:
     """Design N for the reaching law (eq. 4.76, 4.81) by the trade-off of eq. C.8.
 
     L(N) ≤ 0 holds exactly only when FCA(I - NC) maps ker(FC) to zero. With W = FCA, the
@@ -113,7 +127,10 @@ def design_N(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarray, *, alph
     λmax(L(N)) decays like 1/γ while ‖N‖ and the fastest closed-loop pole grow like γ; β = 1
     cancels the measured part of W (smallest λmax), β = 0 keeps the gain small.
     (β, γ) are chosen to minimise J = λmax(L) + ρ‖N‖₂ (eq. C.8) over those that keep
-    A - B(FCB)⁻¹G_l C Hurwitz with every |λ| ≤ max_pole. N = 0 is kept when it is as good.
+    A - B(FCB)⁻¹G_l C Hurwitz with every |λ| ≤ max_pole, and with the reaching rate
+    γ + α/2 of ṡ ≈ -(γ + α/2)s at least ``min_rate`` [1/s] (without it, a plant whose outputs
+    span the state would get L(N) ≤ 0 for any γ > 0 and the cheapest, slowest, γ would win).
+    N = 0 is a candidate when α/2 alone meets ``min_rate``.
 
     Returns
     -------
@@ -140,11 +157,12 @@ def design_N(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarray, *, alph
 
     best = evaluate(np.zeros((n, p)))
     best["gamma"], best["beta"] = 0.0, 0.0
-    if not best["feasible"]:
+    if not best["feasible"] or 0.5 * alpha < min_rate:
         best["J"] = np.inf
+    g_min = max(min_rate - 0.5 * alpha, 1e-4)
     candidates = []
     for beta in (1.0, 0.5, 0.0):
-        for g in np.geomspace(1e-4, max_pole * 4, 97):
+        for g in np.geomspace(g_min, max(max_pole * 4, 2 * g_min), 97):
             ev = evaluate(beta * N0 + g * N1)
             ev["gamma"], ev["beta"] = float(g), beta
             candidates.append(ev)
@@ -164,7 +182,7 @@ def design_N(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarray, *, alph
             "move the sliding poles left"
         )
     if best["gamma"] > 0:
-        g_lo, g_hi, beta = best["gamma"] / 1.1, best["gamma"] * 1.1, best["beta"]
+        g_lo, g_hi, beta = max(best["gamma"] / 1.1, g_min), best["gamma"] * 1.1, best["beta"]
 
         def J_of(logg: float) -> float:
             ev = evaluate(beta * N0 + np.exp(logg) * N1)
@@ -188,6 +206,14 @@ def _eigvec_condition(M: np.ndarray) -> float:
     _, W = np.linalg.eig(M)
     W = W / np.linalg.norm(W, axis=0)
     return float(np.linalg.cond(W))
+
+
+def default_reach_rate(sliding_poles: np.ndarray, opts: StaticOptions) -> float:
+    """The reaching-rate bound: ``opts.reach_rate`` or 3 max|λ_sliding| capped at max_pole/3."""
+    if opts.reach_rate is not None:
+        return float(opts.reach_rate)
+    fastest = float(np.max(np.abs(sliding_poles))) if np.size(sliding_poles) else 1.0
+    return min(3.0 * fastest, opts.max_pole / 3.0)
 
 
 def _polish_K(cf: CanonicalForm, K0: np.ndarray, region: PoleRegion, *, gain_weight: float,
@@ -294,7 +320,7 @@ def design_static(triple: DesignTriple, options: StaticOptions | None = None) ->
         K1 = np.zeros((cf.m_prime, p - m))
     K = cf.K_from_K1(K1)
     K = _polish_K(cf, K, region, gain_weight=1e-2, time_budget_s=0.5)
-    F = cf.F(K)
+    F = cf.F(K, np.linalg.inv(cf.B2) if opts.F2 == "inverse_B2" else None)
     A11s = cf.sliding_matrix(K)
     sliding_poles = np.sort_complex(np.linalg.eigvals(A11s)) if A11s.size else np.zeros(0, complex)
     FCB = F @ C @ B
@@ -305,7 +331,8 @@ def design_static(triple: DesignTriple, options: StaticOptions | None = None) ->
             f"K_g={opts.K_g:g} violates the limit K_g < 1/k = {1.0 / k:.4g} of eq. 4.80 "
             f"(k = ||FC|| ||(FCB)^-1|| = {k:.4g}); lower K_g"
         )
-    reach = design_N(A, B, C, F, alpha=opts.alpha, rho_N=opts.rho_N, max_pole=opts.max_pole)
+    reach = design_N(A, B, C, F, alpha=opts.alpha, rho_N=opts.rho_N, max_pole=opts.max_pole,
+                     min_rate=default_reach_rate(sliding_poles, opts))
     N, G_l = reach["N"], reach["G_l"]
     Acl = closed_loop_matrix(A, B, C, F, G_l)
     cl_poles = np.linalg.eigvals(Acl)
@@ -329,6 +356,7 @@ def design_static(triple: DesignTriple, options: StaticOptions | None = None) ->
         "N_beta": reach["beta"],
         "rho_N": opts.rho_N,
         "max_pole": opts.max_pole,
+        "reach_rate": default_reach_rate(sliding_poles, opts),
         "closed_loop_poles": complex_pairs(np.sort_complex(cl_poles)),
         "k": k,
         "FC_norm": FC_norm,

@@ -1,0 +1,463 @@
+"""Closed-loop flight: a sliding-mode controller flies the nonlinear JSBSim model from a trim point.
+
+The controller runs at its own rate with zero-order hold (JSBSim keeps its own dt) in deviation
+coordinates about the trim the aircraft is flown from: it reads y - y0 and writes u0 + u, with u
+clipped to each input's limits and rate limits. Pilot commands are followed through an ideal model
+(model following of the output error, thesis §7.3.1, :mod:`flightsmc.ideal_model`):
+u = L_x x_m + L_r r - u_e, with u_e the design's law on e_y = y_m - (y - y0).
+
+A run ends early, with the reason in :attr:`FlightRun.end_reason`, on NaN, α or load factor out of
+range, or ground contact; it never raises from inside the loop.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..design import SMCDesign
+from ..errors import SimulationError
+from ..ideal_model import IdealModel, lqr_ideal_model, unit_scale
+from ..linear_sim import run_metrics
+from ..record import RunRecord
+from ..smc.laws import Controller
+from .aircraft import Aircraft, load_aircraft
+from .fdm import Session, trimmed_session
+from .trim import TrimPoint
+
+__all__ = ["Command", "Turbulence", "Gust", "FlightConfig", "FlightRun", "fly", "euler_to_quaternion"]
+
+_TURB_TYPES = {"culp": 2, "dryden": 3, "tustin": 4}
+
+
+@dataclass(frozen=True)
+class Command:
+    """A pilot-style demand on one output (deviation from trim, in that output's unit).
+
+    ``kind="step"``: ``amplitude`` from ``start_s`` on. ``kind="doublet"``: +amplitude for
+    ``width_s``, then -amplitude for ``width_s``, then 0.
+    """
+
+    output: str
+    kind: str = "step"
+    amplitude: float = 0.0
+    start_s: float = 1.0
+    width_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("step", "doublet"):
+            raise SimulationError(f"command kind must be 'step' or 'doublet', got {self.kind!r}")
+        if not (math.isfinite(self.amplitude) and self.width_s > 0 and self.start_s >= 0):
+            raise SimulationError(f"command on {self.output!r}: need a finite amplitude, width_s > 0, start_s >= 0")
+
+    def value(self, t: float) -> float:
+        """The demand at time ``t`` [s]."""
+        if t < self.start_s:
+            return 0.0
+        if self.kind == "step":
+            return self.amplitude
+        if t < self.start_s + self.width_s:
+            return self.amplitude
+        if t < self.start_s + 2 * self.width_s:
+            return -self.amplitude
+        return 0.0
+
+
+@dataclass(frozen=True)
+class Turbulence:
+    """JSBSim MIL-F-8785C style turbulence (``atmosphere/turb-type`` etc.).
+
+    ``severity`` is the probability-of-exceedance index 0–7 (3: light, 4: moderate, 6: severe);
+    ``windspeed_20ft_fps`` the wind at 20 ft; ``seed`` goes to ``atmosphere/randomseed``.
+    """
+
+    kind: str = "dryden"
+    severity: int = 3
+    windspeed_20ft_fps: float = 25.0
+    seed: int = 0
+
+    def properties(self) -> dict[str, float]:
+        if self.kind not in _TURB_TYPES:
+            raise SimulationError(f"turbulence kind must be one of {sorted(_TURB_TYPES)}, got {self.kind!r}")
+        if not 0 <= self.severity <= 7:
+            raise SimulationError(f"turbulence severity must be 0..7, got {self.severity}")
+        return {
+            "atmosphere/randomseed": float(self.seed),
+            "atmosphere/turb-type": float(_TURB_TYPES[self.kind]),
+            "atmosphere/turbulence/milspec/severity": float(self.severity),
+            "atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps": float(self.windspeed_20ft_fps),
+        }
+
+
+@dataclass(frozen=True)
+class Gust:
+    """A steady wind step (NED, ft/s) switched on at ``start_s`` (``atmosphere/wind-*-fps``)."""
+
+    north_fps: float = 0.0
+    east_fps: float = 0.0
+    down_fps: float = 0.0
+    start_s: float = 5.0
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    """What a closed-loop flight does.
+
+    Attributes
+    ----------
+    duration_s : float
+    controller_hz : float
+        Controller rate (zero-order hold); JSBSim runs at the trim's dt.
+    commands : tuple of Command
+    tracked : tuple of str, optional
+        Outputs the ideal model's reference commands (default: the commanded outputs, padded
+        with the channel's other outputs up to m).
+    initial_offset : mapping
+        Body-state offsets for regulation runs (``u, v, w`` ft/s; ``p, q, r`` rad/s; ``phi,
+        theta, psi`` rad; ``h`` ft), applied at t = 0.
+    turbulence : Turbulence, optional
+    gust : Gust, optional
+    alpha_limits_deg, nz_limits : (lo, hi)
+        Range outside which the run ends as diverged.
+    min_agl_ft : float
+        Ground contact below this height.
+    sample_every : int
+        Record every k-th controller step.
+    """
+
+    duration_s: float = 30.0
+    controller_hz: float = 100.0
+    commands: tuple[Command, ...] = ()
+    tracked: tuple[str, ...] | None = None
+    initial_offset: Mapping[str, float] = field(default_factory=dict)
+    turbulence: Turbulence | None = None
+    gust: Gust | None = None
+    alpha_limits_deg: tuple[float, float] = (-20.0, 40.0)
+    nz_limits: tuple[float, float] = (-4.0, 9.5)
+    min_agl_ft: float = 20.0
+    sample_every: int = 1
+
+
+@dataclass(frozen=True)
+class FlightRun:
+    """A closed-loop JSBSim run: time series (deviation coordinates), events and metrics."""
+
+    t: np.ndarray
+    y: np.ndarray
+    y_ideal: np.ndarray
+    u: np.ndarray
+    u_demand: np.ndarray
+    s: np.ndarray
+    flight: Mapping[str, np.ndarray]
+    position_ft: np.ndarray
+    quaternion_xyzw: np.ndarray
+    outputs: tuple[str, ...]
+    inputs: tuple[str, ...]
+    limits: Mapping[str, tuple[float, float]]
+    delta: float
+    events: tuple[tuple[float, str, str], ...]
+    end_reason: str
+    metrics: Mapping[str, Any]
+    flight_point: str
+    saturation_intervals: tuple[tuple[str, float, float], ...] = ()
+
+    @property
+    def stable(self) -> bool:
+        """True when the run completed its duration without diverging."""
+        return self.end_reason == "completed"
+
+    def record(self, title: str) -> RunRecord:
+        """The Rerun record of this run (see :mod:`flightsmc.record`)."""
+        return RunRecord(
+            t=self.t,
+            outputs={n: self.y[:, i] for i, n in enumerate(self.outputs)},
+            ideal={n: self.y_ideal[:, i] for i, n in enumerate(self.outputs)},
+            inputs={n: self.u[:, i] for i, n in enumerate(self.inputs)},
+            demands={n: self.u_demand[:, i] for i, n in enumerate(self.inputs)},
+            limits=self.limits, s=self.s, delta=self.delta, flight=self.flight,
+            position_ft=self.position_ft, quaternion_xyzw=self.quaternion_xyzw, events=self.events, title=title,
+        )
+
+
+def euler_to_quaternion(phi: np.ndarray, theta: np.ndarray, psi: np.ndarray) -> np.ndarray:
+    """Quaternions (x, y, z, w) of the 3-2-1 Euler angles [rad] (body attitude in NED)."""
+    cr, sr = np.cos(phi / 2), np.sin(phi / 2)
+    cp, sp = np.cos(theta / 2), np.sin(theta / 2)
+    cy, sy = np.cos(psi / 2), np.sin(psi / 2)
+    w = cr * cp * cy + sr * sp * sy
+    x = sr * cp * cy - cr * sp * sy
+    y = cr * sp * cy + sr * cp * sy
+    z = cr * cp * sy - sr * sp * cy
+    return np.stack([x, y, z, w], axis=-1)
+
+
+_FLIGHT_PROPS = {
+    "alpha_deg": "aero/alpha-deg",
+    "beta_deg": "aero/beta-deg",
+    "nz_g": "accelerations/Nz",
+    "agl_ft": "position/h-agl-ft",
+    "phi": "attitude/phi-rad",
+    "theta": "attitude/theta-rad",
+    "psi": "attitude/psi-rad",
+    "vn": "velocities/v-north-fps",
+    "ve": "velocities/v-east-fps",
+    "vd": "velocities/v-down-fps",
+}
+
+
+def _tracked(design: SMCDesign, config: FlightConfig) -> tuple[str, ...]:
+    triple = design.triple
+    if config.tracked is not None:
+        return tuple(config.tracked)
+    commanded = []
+    for c in config.commands:
+        if c.output not in triple.outputs:
+            raise SimulationError(f"command on {c.output!r}: the design's outputs are {list(triple.outputs)}")
+        if c.output not in commanded:
+            commanded.append(c.output)
+    for name in triple.outputs:
+        if len(commanded) >= triple.m:
+            break
+        if name not in commanded:
+            commanded.append(name)
+    return tuple(commanded)
+
+
+def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = None, *,
+        aircraft: str | Aircraft | None = None, ideal_model: IdealModel | None = None,
+        session: Session | None = None) -> FlightRun:
+    """Fly ``design`` on the nonlinear JSBSim model from ``trim_point``.
+
+    Parameters
+    ----------
+    design : SMCDesign
+        Any design whose triple came from :func:`~flightsmc.flight.linearise.linearise` (its
+        ``operating_point`` names the input and output properties); it may have been designed
+        at another flight point than ``trim_point``.
+    trim_point : TrimPoint
+        Where the flight starts; u0 and y0 are taken from it.
+    config : FlightConfig, optional
+    ideal_model : IdealModel, optional
+        Model for commands (default: :func:`~flightsmc.ideal_model.lqr_ideal_model` of the
+        design's triple, Bryson-weighted by the inputs' ranges).
+    session : Session, optional
+        A session already at ``trim_point`` (a fresh :func:`trimmed_session` by default).
+
+    Raises
+    ------
+    SimulationError
+        If the design's signals are not the aircraft's, or the configuration is invalid.
+    """
+    cfg = config or FlightConfig()
+    ac = load_aircraft(aircraft if aircraft is not None else trim_point.aircraft)
+    triple = design.triple
+    for name in triple.inputs:
+        if name not in ac.inputs:
+            raise SimulationError(f"design input {name!r} is not an input of aircraft {ac.name!r} "
+                                  f"(it has {sorted(ac.inputs)})")
+    for name in triple.outputs:
+        if name not in ac.outputs:
+            raise SimulationError(f"design output {name!r} is not an output of aircraft {ac.name!r} "
+                                  f"(it has {sorted(ac.outputs)})")
+    if not (cfg.duration_s > 0 and cfg.controller_hz > 0):
+        raise SimulationError("duration_s and controller_hz must be > 0")
+    dt = trim_point.dt_s
+    frames = max(1, int(round(1.0 / (cfg.controller_hz * dt))))
+    T = frames * dt
+    u0 = np.array([trim_point.inputs[n] for n in triple.inputs])
+    y0 = np.array([trim_point.outputs[n] for n in triple.outputs])
+    lo = np.array([ac.inputs[n].min for n in triple.inputs])
+    hi = np.array([ac.inputs[n].max for n in triple.inputs])
+    rate = np.array([ac.inputs[n].rate_limit for n in triple.inputs])
+    tracked = _tracked(design, cfg)
+    model = ideal_model
+    if model is None and cfg.commands:
+        model = lqr_ideal_model(triple, tracked, input_scale={n: 0.25 * (ac.inputs[n].max - ac.inputs[n].min)
+                                                              for n in triple.inputs})
+    if model is not None:
+        Phi, Gamma = model.discretise(T)
+    law = design.controller()
+    ctrl = Controller(law, T)
+
+    s = session if session is not None else trimmed_session(trim_point, aircraft=ac)
+    if cfg.initial_offset:
+        state = dict(trim_point.state)
+        for key, value in cfg.initial_offset.items():
+            if key not in state:
+                raise SimulationError(f"initial_offset: {key!r} is not a body state {sorted(state)}")
+            state[key] += float(value)
+        s.write_state(state)
+    if cfg.turbulence is not None:
+        for prop, value in cfg.turbulence.properties().items():
+            s.fdm[prop] = value
+    out_nodes = [s.node(ac.outputs[n].property) for n in triple.outputs]
+    out_scale = np.array([ac.outputs[n].scale for n in triple.outputs])
+    in_nodes = [[s.node(p) for p in ac.inputs[n].properties] for n in triple.inputs]
+    fl_nodes = {k: s.node(p) for k, p in _FLIGHT_PROPS.items()}
+    fdm = s.fdm
+
+    n_steps = int(round(cfg.duration_s / T))
+    every = max(1, cfg.sample_every)
+    rows: list[tuple] = []
+    events: list[tuple[float, str, str]] = [(0.0, "INFO", f"start at {trim_point.flight_point.label}")]
+    x_m = np.zeros(triple.n)
+    u_prev = u0.copy()
+    pos = np.zeros(3)
+    saturated = np.zeros(triple.m, dtype=bool)
+    sat_start = np.zeros(triple.m)
+    sat_intervals: list[tuple[str, float, float]] = []
+    sat_steps = 0
+    end_reason = "completed"
+    reached = False
+    delta = float(getattr(law, "delta", design.gains.get("delta", 0.0)))
+    gust_on = False
+    for k in range(n_steps + 1):
+        t = k * T
+        y = out_scale * np.array([nd.get_double_value() for nd in out_nodes])
+        fl = {key: nd.get_double_value() for key, nd in fl_nodes.items()}
+        dy = y - y0
+        if not np.all(np.isfinite(dy)):
+            end_reason = "diverged: NaN in the outputs"
+            break
+        if not cfg.alpha_limits_deg[0] <= fl["alpha_deg"] <= cfg.alpha_limits_deg[1]:
+            end_reason = f"diverged: alpha {fl['alpha_deg']:.1f} deg outside {cfg.alpha_limits_deg}"
+            break
+        if not cfg.nz_limits[0] <= fl["nz_g"] <= cfg.nz_limits[1]:
+            end_reason = f"diverged: load factor {fl['nz_g']:.2f} g outside {cfg.nz_limits}"
+            break
+        if fl["agl_ft"] < cfg.min_agl_ft:
+            end_reason = f"diverged: ground contact (h_agl {fl['agl_ft']:.0f} ft)"
+            break
+        if model is not None:
+            r = model.reference_vector({c.output: 0.0 for c in cfg.commands})
+            for c in cfg.commands:
+                r[model.tracked.index(c.output)] += c.value(t)
+            y_m = model.C @ x_m
+            e_y = y_m - dy
+            u_e, sw = ctrl.step(e_y)
+            du = model.L_x @ x_m + model.L_r @ r - u_e
+        else:
+            r = np.zeros(0)
+            y_m = np.zeros(triple.p)
+            # Regulation: e_y = -dy and u = -u_e.
+            u_e, sw = ctrl.step(-dy)
+            du = -u_e
+        demand = u0 + du
+        step_max = rate * T
+        cmd = np.clip(demand, u_prev - step_max, u_prev + step_max)
+        cmd = np.clip(cmd, lo, hi)
+        clipped = np.abs(cmd - demand) > 1e-12
+        if np.any(clipped):
+            sat_steps += 1
+        for i, name in enumerate(triple.inputs):
+            if clipped[i] and not saturated[i]:
+                saturated[i], sat_start[i] = True, t
+                events.append((t, "WARN", f"{name} saturated (demand {demand[i]:.4g}, limits [{lo[i]:g}, {hi[i]:g}], "
+                                          f"rate {rate[i]:g}/s)"))
+            elif not clipped[i] and saturated[i]:
+                saturated[i] = False
+                sat_intervals.append((name, float(sat_start[i]), t))
+        if not reached and np.linalg.norm(sw) <= delta:
+            reached = True
+            events.append((t, "INFO", f"||s|| entered the boundary layer (delta={delta:g})"))
+        if k % every == 0:
+            rows.append((t, dy, y_m, cmd - u0, demand - u0, sw, fl, pos.copy()))
+        if k == n_steps:
+            break
+        for i, nodes in enumerate(in_nodes):
+            for nd in nodes:
+                nd.set_double_value(float(cmd[i]))
+        u_prev = cmd
+        if cfg.gust is not None and not gust_on and t >= cfg.gust.start_s:
+            fdm["atmosphere/wind-north-fps"] = cfg.gust.north_fps
+            fdm["atmosphere/wind-east-fps"] = cfg.gust.east_fps
+            fdm["atmosphere/wind-down-fps"] = cfg.gust.down_fps
+            gust_on = True
+            events.append((t, "INFO", "wind gust on"))
+        for _ in range(frames):
+            fdm.run()
+        pos += T * np.array([fl["vn"], fl["ve"], fl["vd"]])
+        if model is not None:
+            x_m = Phi @ x_m + Gamma @ r
+    t_end = rows[-1][0] if rows else 0.0
+    for i, name in enumerate(triple.inputs):
+        if saturated[i]:
+            sat_intervals.append((name, float(sat_start[i]), t_end))
+    events.append((t_end, "INFO" if end_reason == "completed" else "ERROR", f"end of run: {end_reason}"))
+    return _assemble(rows, design, trim_point, triple, lo - u0, hi - u0, delta, events, end_reason,
+                     sat_steps / max(1, len(rows) * every), tuple(sat_intervals), tracked)
+
+
+def _assemble(rows: Sequence[tuple], design: SMCDesign, trim_point: TrimPoint, triple: Any, lo: np.ndarray,
+              hi: np.ndarray, delta: float, events: list, end_reason: str, sat_fraction: float,
+              sat_intervals: tuple, tracked: tuple[str, ...]) -> FlightRun:
+    t = np.array([r[0] for r in rows])
+    Y = np.array([r[1] for r in rows]).reshape(t.size, triple.p)
+    YM = np.array([r[2] for r in rows]).reshape(t.size, triple.p)
+    U = np.array([r[3] for r in rows]).reshape(t.size, triple.m)
+    UD = np.array([r[4] for r in rows]).reshape(t.size, triple.m)
+    S = np.array([r[5] for r in rows]).reshape(t.size, -1)
+    flight = {
+        "alpha_deg": np.array([r[6]["alpha_deg"] for r in rows]),
+        "beta_deg": np.array([r[6]["beta_deg"] for r in rows]),
+        "nz_g": np.array([r[6]["nz_g"] for r in rows]),
+    }
+    euler = np.array([[r[6]["phi"], r[6]["theta"], r[6]["psi"]] for r in rows]).reshape(t.size, 3)
+    quat = euler_to_quaternion(euler[:, 0], euler[:, 1], euler[:, 2])
+    pos = np.array([r[7] for r in rows]).reshape(t.size, 3)
+    limits = {n: (float(lo[i]), float(hi[i])) for i, n in enumerate(triple.inputs)}
+    metrics = flight_metrics(t, Y, YM, U, S, triple=triple, delta=delta, end_reason=end_reason,
+                             sat_fraction=sat_fraction, limits=limits)
+    metrics["tracked"] = list(tracked)
+    return FlightRun(t=t, y=Y, y_ideal=YM, u=U, u_demand=UD, s=S, flight=flight, position_ft=pos,
+                     quaternion_xyzw=quat, outputs=triple.outputs, inputs=triple.inputs, limits=limits,
+                     delta=delta, events=tuple(events), end_reason=end_reason, metrics=metrics,
+                     flight_point=trim_point.flight_point.label, saturation_intervals=sat_intervals)
+
+
+def flight_metrics(t: np.ndarray, Y: np.ndarray, YM: np.ndarray, U: np.ndarray, S: np.ndarray, *, triple: Any,
+                   delta: float, end_reason: str, sat_fraction: float,
+                   limits: Mapping[str, tuple[float, float]]) -> dict[str, Any]:
+    """Metrics of a flight: per-output tracking RMS and peak, time into the boundary layer,
+    settling time, control usage, saturation fraction and a chattering measure.
+
+    The chattering measure of an input is its total variation per second divided by its range
+    (1/s): a smooth manoeuvre scores well under 1, a bang-bang limit cycle many times more.
+    ``boundary_layer_fraction`` is the fraction of samples after ‖s‖ first reached δ during
+    which it stayed at or below δ.
+    """
+    E = Y - YM
+    duration = float(t[-1] - t[0]) if t.size > 1 else 0.0
+    scales = np.array([unit_scale(triple.units.get(n, "")) for n in triple.outputs])
+    base = run_metrics(t, E / scales, U, S, delta=delta, diverged=end_reason != "completed") if t.size else {}
+    per_output = {}
+    for i, name in enumerate(triple.outputs):
+        per_output[name] = {"rms": float(np.sqrt(np.mean(E[:, i] ** 2))) if t.size else None,
+                            "peak": float(np.max(np.abs(E[:, i]))) if t.size else None}
+    per_input = {}
+    for i, name in enumerate(triple.inputs):
+        span = limits[name][1] - limits[name][0]
+        tv = float(np.sum(np.abs(np.diff(U[:, i])))) if t.size > 1 else 0.0
+        per_input[name] = {"rms": float(np.sqrt(np.mean(U[:, i] ** 2))) if t.size else None,
+                           "peak": float(np.max(np.abs(U[:, i]))) if t.size else None,
+                           "chattering_per_s": tv / span / duration if duration > 0 and span > 0 else 0.0}
+    s_norm = np.linalg.norm(S, axis=1) if t.size else np.zeros(0)
+    inside = np.nonzero(s_norm <= delta)[0]
+    bl_fraction = float(np.mean(s_norm[inside[0]:] <= delta)) if inside.size else 0.0
+    return {
+        "end_reason": end_reason,
+        "stable": end_reason == "completed",
+        "boundary_layer_fraction": bl_fraction,
+        "s_rms": float(np.sqrt(np.mean(s_norm**2))) if t.size else None,
+        "duration_s": duration,
+        "tracking": per_output,
+        "control": per_input,
+        "reach_time_s": base.get("reach_time_s"),
+        "settling_time_s": base.get("settling_time_s"),
+        "saturation_fraction": float(sat_fraction),
+        "chattering_per_s": max((v["chattering_per_s"] for v in per_input.values()), default=0.0),
+    }
