@@ -6,8 +6,9 @@ Flight conditions: designed at M0.30/5000 ft, flown at M0.30/5000 ft, M0.45/1000
 M0.50/15000 ft with light Dryden turbulence.
 Purpose: the static output-feedback SMC of thesis Chapter 4 with model following of the output
 error (§7.3.1): a bank-angle doublet with sideslip held at zero (coordinated rolling), tracked
-through an LQR ideal model. The (p, beta) channel alone has a right-half-plane zero near +0.004
-(see ``flightsmc analyze``): measuring r and phi as well removes it, so the static design applies.
+through an LQR ideal model, with the controller at 60 Hz. The (p, beta) channel alone has a
+right-half-plane zero near +0.004 (see ``flightsmc analyze``): measuring r and phi as well
+removes it, so the static design applies.
 
     python scenarios/f16_lateral.py --out out/f16_lateral [--duration 60] [--seed 0] [--spawn]
 """
@@ -28,6 +29,7 @@ SPEC = ScenarioSpec(
     turbulence=Turbulence(kind="dryden", severity=3, windspeed_20ft_fps=15.0),
     design_options={"region": "re_max=-1,abs_max=10"},
     duration_s=60.0,
+    controller_hz=60.0,
 )
 
 if __name__ == "__main__":

@@ -7,7 +7,8 @@ Flight conditions: designed at M0.30/5000 ft (the thesis's init3005), flown at M
 M0.45/10000 ft and M0.50/15000 ft with light Dryden turbulence.
 Purpose: the static output-feedback SMC of thesis Chapter 4 (robust normal-matrix surface) with
 model following of the output error (§7.3.1): a pitch-attitude doublet then an airspeed step,
-tracked through an LQR ideal model; one Rerun recording and one metrics JSON per flight point.
+tracked through an LQR ideal model; the controller runs at 60 Hz (the F-16's digital flight
+control computer runs at 64 Hz) against JSBSim's 120 Hz; one Rerun recording and one metrics JSON per flight point.
 
     python scenarios/f16_longitudinal.py --out out/f16_longitudinal [--duration 60] [--seed 0] [--spawn]
 """
@@ -29,6 +30,7 @@ SPEC = ScenarioSpec(
     turbulence=Turbulence(kind="dryden", severity=3, windspeed_20ft_fps=15.0),
     design_options={"region": "re_max=-1,abs_max=10"},
     duration_s=60.0,
+    controller_hz=60.0,
 )
 
 if __name__ == "__main__":

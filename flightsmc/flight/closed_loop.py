@@ -13,7 +13,7 @@ range, or ground contact; it never raises from inside the loop.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -195,6 +195,9 @@ def euler_to_quaternion(phi: np.ndarray, theta: np.ndarray, psi: np.ndarray) -> 
     return np.stack([x, y, z, w], axis=-1)
 
 
+#: Flight data recorded at every sample (the last three integrate the position).
+_RECORDED = ("alpha_deg", "beta_deg", "nz_g", "phi", "theta", "psi", "vn", "ve", "vd")
+
 _FLIGHT_PROPS = {
     "alpha_deg": "aero/alpha-deg",
     "beta_deg": "aero/beta-deg",
@@ -279,7 +282,27 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
         model = lqr_ideal_model(triple, tracked, input_scale={n: 0.25 * (ac.inputs[n].max - ac.inputs[n].min)
                                                               for n in triple.inputs})
     if model is not None:
+        missing = sorted({c.output for c in cfg.commands} - set(model.tracked))
+        if missing:
+            raise SimulationError(f"commands on {missing} but the ideal model tracks {list(model.tracked)}: "
+                                  "add them to `tracked`")
+    n_steps = int(round(cfg.duration_s / T))
+    times = np.arange(n_steps + 1) * T
+    # The ideal model does not see the plant: its whole trajectory is computed up front.
+    if model is not None:
         Phi, Gamma = model.discretise(T)
+        R = np.zeros((n_steps + 1, len(model.tracked)))
+        for c in cfg.commands:
+            R[:, model.tracked.index(c.output)] += [c.value(tk) for tk in times]
+        X_m = np.zeros((n_steps + 1, triple.n))
+        GR = R @ Gamma.T
+        for k in range(n_steps):
+            X_m[k + 1] = Phi @ X_m[k] + GR[k]
+        Y_m = X_m @ model.C.T
+        U_ff = X_m @ model.L_x.T + R @ model.L_r.T
+    else:
+        Y_m = np.zeros((n_steps + 1, triple.p))
+        U_ff = np.zeros((n_steps + 1, triple.m))
     law = design.controller()
     ctrl = Controller(law, T)
 
@@ -297,126 +320,124 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
     out_nodes = [s.node(ac.outputs[n].property) for n in triple.outputs]
     out_scale = np.array([ac.outputs[n].scale for n in triple.outputs])
     in_nodes = [[s.node(p) for p in ac.inputs[n].properties] for n in triple.inputs]
-    fl_nodes = {k: s.node(p) for k, p in _FLIGHT_PROPS.items()}
-    fdm = s.fdm
+    alpha_node, nz_node, agl_node = (s.node(_FLIGHT_PROPS[k]) for k in ("alpha_deg", "nz_g", "agl_ft"))
+    rec_nodes = [s.node(_FLIGHT_PROPS[k]) for k in _RECORDED]
+    run_fdm = s.fdm.run
 
-    n_steps = int(round(cfg.duration_s / T))
     every = max(1, cfg.sample_every)
-    rows: list[tuple] = []
     events: list[tuple[float, str, str]] = [(0.0, "INFO", f"start at {trim_point.flight_point.label}")]
-    x_m = np.zeros(triple.n)
-    u_prev = u0.copy()
-    pos = np.zeros(3)
-    saturated = np.zeros(triple.m, dtype=bool)
-    sat_start = np.zeros(triple.m)
+    # The loop works on plain Python floats: with a handful of signals, numpy's per-call overhead
+    # would cost more than the arithmetic (see `flightsmc bench`).
+    step = ctrl.list_stepper()
+    y0_l, sc_l, u0_l = y0.tolist(), out_scale.tolist(), u0.tolist()
+    lo_l, hi_l, sm_l = lo.tolist(), hi.tolist(), (rate * T).tolist()
+    Ym_l, Uff_l = Y_m.tolist(), U_ff.tolist()
+    u_prev = list(u0_l)
+    a_lo, a_hi = cfg.alpha_limits_deg
+    nz_lo, nz_hi = cfg.nz_limits
+    m_in = triple.m
+    saturated = [False] * m_in
+    sat_start = [0.0] * m_in
     sat_intervals: list[tuple[str, float, float]] = []
     sat_steps = 0
     end_reason = "completed"
     reached = False
     delta = float(getattr(law, "delta", design.gains.get("delta", 0.0)))
-    gust_on = False
+    gust_at = math.inf if cfg.gust is None else cfg.gust.start_s
+    rec: list[tuple] = []
+    get_alpha, get_nz, get_agl = alpha_node.get_double_value, nz_node.get_double_value, agl_node.get_double_value
+    out_get = [nd.get_double_value for nd in out_nodes]
+    rec_get = [nd.get_double_value for nd in rec_nodes]
+    in_set = [[nd.set_double_value for nd in nodes] for nodes in in_nodes]
     for k in range(n_steps + 1):
         t = k * T
-        y = out_scale * np.array([nd.get_double_value() for nd in out_nodes])
-        fl = {key: nd.get_double_value() for key, nd in fl_nodes.items()}
-        dy = y - y0
-        if not np.all(np.isfinite(dy)):
+        dy = [c * g() - y for c, g, y in zip(sc_l, out_get, y0_l, strict=True)]
+        alpha, nz, agl = get_alpha(), get_nz(), get_agl()
+        if any(v != v for v in dy):
             end_reason = "diverged: NaN in the outputs"
             break
-        if not cfg.alpha_limits_deg[0] <= fl["alpha_deg"] <= cfg.alpha_limits_deg[1]:
-            end_reason = f"diverged: alpha {fl['alpha_deg']:.1f} deg outside {cfg.alpha_limits_deg}"
+        if not a_lo <= alpha <= a_hi:
+            end_reason = f"diverged: alpha {alpha:.1f} deg outside {cfg.alpha_limits_deg}"
             break
-        if not cfg.nz_limits[0] <= fl["nz_g"] <= cfg.nz_limits[1]:
-            end_reason = f"diverged: load factor {fl['nz_g']:.2f} g outside {cfg.nz_limits}"
+        if not nz_lo <= nz <= nz_hi:
+            end_reason = f"diverged: load factor {nz:.2f} g outside {cfg.nz_limits}"
             break
-        if fl["agl_ft"] < cfg.min_agl_ft:
-            end_reason = f"diverged: ground contact (h_agl {fl['agl_ft']:.0f} ft)"
+        if agl < cfg.min_agl_ft:
+            end_reason = f"diverged: ground contact (h_agl {agl:.0f} ft)"
             break
-        if model is not None:
-            r = model.reference_vector({c.output: 0.0 for c in cfg.commands})
-            for c in cfg.commands:
-                r[model.tracked.index(c.output)] += c.value(t)
-            y_m = model.C @ x_m
-            e_y = y_m - dy
-            u_e, sw = ctrl.step(e_y)
-            du = model.L_x @ x_m + model.L_r @ r - u_e
-        else:
-            r = np.zeros(0)
-            y_m = np.zeros(triple.p)
-            # Regulation: e_y = -dy and u = -u_e.
-            u_e, sw = ctrl.step(-dy)
-            du = -u_e
-        demand = u0 + du
-        step_max = rate * T
-        cmd = np.clip(demand, u_prev - step_max, u_prev + step_max)
-        cmd = np.clip(cmd, lo, hi)
-        clipped = np.abs(cmd - demand) > 1e-12
-        if np.any(clipped):
-            sat_steps += 1
-        for i, name in enumerate(triple.inputs):
-            if clipped[i] and not saturated[i]:
-                saturated[i], sat_start[i] = True, t
-                events.append((t, "WARN", f"{name} saturated (demand {demand[i]:.4g}, limits [{lo[i]:g}, {hi[i]:g}], "
-                                          f"rate {rate[i]:g}/s)"))
-            elif not clipped[i] and saturated[i]:
-                saturated[i] = False
-                sat_intervals.append((name, float(sat_start[i]), t))
-        if not reached and np.linalg.norm(sw) <= delta:
+        # Model following of the output error (eq. 7.4): u = L_x x_m + L_r r - u_e(e_y).
+        u_e, sw = step([a - b for a, b in zip(Ym_l[k], dy, strict=True)])
+        demand = [a + b - c for a, b, c in zip(u0_l, Uff_l[k], u_e, strict=True)]
+        # Rate limit about the previous command, then the position limits.
+        cmd = [min(max(d, p_ - s_, lo_), p_ + s_, hi_)
+               for d, p_, s_, lo_, hi_ in zip(demand, u_prev, sm_l, lo_l, hi_l, strict=True)]
+        if cmd != demand or True in saturated:
+            clipped = [c != d for c, d in zip(cmd, demand, strict=True)]
+            sat_steps += True in clipped
+            for i, name in enumerate(triple.inputs):
+                if clipped[i] and not saturated[i]:
+                    saturated[i], sat_start[i] = True, t
+                    events.append((t, "WARN", f"{name} saturated (demand {demand[i]:.4g}, limits "
+                                              f"[{lo_l[i]:g}, {hi_l[i]:g}], rate {rate[i]:g}/s)"))
+                elif not clipped[i] and saturated[i]:
+                    saturated[i] = False
+                    sat_intervals.append((name, sat_start[i], t))
+        if not reached and math.sqrt(math.fsum(v * v for v in sw)) <= delta:
             reached = True
             events.append((t, "INFO", f"||s|| entered the boundary layer (delta={delta:g})"))
         if k % every == 0:
-            rows.append((t, dy, y_m, cmd - u0, demand - u0, sw, fl, pos.copy()))
+            rec.append((t, dy, k, cmd, demand, sw, [g() for g in rec_get]))
         if k == n_steps:
             break
-        for i, nodes in enumerate(in_nodes):
-            for nd in nodes:
-                nd.set_double_value(float(cmd[i]))
+        for setters, v in zip(in_set, cmd, strict=True):
+            for set_value in setters:
+                set_value(v)
         u_prev = cmd
-        if cfg.gust is not None and not gust_on and t >= cfg.gust.start_s:
-            fdm["atmosphere/wind-north-fps"] = cfg.gust.north_fps
-            fdm["atmosphere/wind-east-fps"] = cfg.gust.east_fps
-            fdm["atmosphere/wind-down-fps"] = cfg.gust.down_fps
-            gust_on = True
+        if t >= gust_at:
+            s.fdm["atmosphere/wind-north-fps"] = cfg.gust.north_fps
+            s.fdm["atmosphere/wind-east-fps"] = cfg.gust.east_fps
+            s.fdm["atmosphere/wind-down-fps"] = cfg.gust.down_fps
+            gust_at = math.inf
             events.append((t, "INFO", "wind gust on"))
         for _ in range(frames):
-            fdm.run()
-        pos += T * np.array([fl["vn"], fl["ve"], fl["vd"]])
-        if model is not None:
-            x_m = Phi @ x_m + Gamma @ r
-    t_end = rows[-1][0] if rows else 0.0
+            run_fdm()
+    t_end = rec[-1][0] if rec else 0.0
     for i, name in enumerate(triple.inputs):
         if saturated[i]:
-            sat_intervals.append((name, float(sat_start[i]), t_end))
+            sat_intervals.append((name, sat_start[i], t_end))
     events.append((t_end, "INFO" if end_reason == "completed" else "ERROR", f"end of run: {end_reason}"))
-    return _assemble(rows, design, trim_point, triple, lo - u0, hi - u0, delta, events, end_reason,
-                     sat_steps / max(1, len(rows) * every), tuple(sat_intervals), tracked)
+    n_rec = len(rec)
+    fl = np.array([r[6] for r in rec]).reshape(n_rec, len(_RECORDED))
+    # Position: rectangle rule on the NED velocities over each recorded interval.
+    vel = fl[:, -3:]
+    pos = np.vstack([np.zeros((1, 3)), np.cumsum(vel[:-1] * (every * T), axis=0)]) if n_rec else np.zeros((0, 3))
+    ks = [r[2] for r in rec]
+    buf = {"t": np.array([r[0] for r in rec]), "y": np.array([r[1] for r in rec]).reshape(n_rec, triple.p),
+           "y_m": Y_m[ks].reshape(n_rec, triple.p), "u": np.array([r[3] for r in rec]).reshape(n_rec, m_in) - u0,
+           "demand": np.array([r[4] for r in rec]).reshape(n_rec, m_in) - u0,
+           "s": np.array([r[5] for r in rec]).reshape(n_rec, -1), "flight": fl, "pos": pos}
+    return _assemble(buf, trim_point, triple, lo - u0, hi - u0, delta, events, end_reason,
+                     sat_steps / max(1, (n_rec - 1) * every + 1), tuple(sat_intervals), tracked,
+                     controller_hz=1.0 / T)
 
 
-def _assemble(rows: Sequence[tuple], design: SMCDesign, trim_point: TrimPoint, triple: Any, lo: np.ndarray,
+def _assemble(buf: Mapping[str, np.ndarray], trim_point: TrimPoint, triple: Any, lo: np.ndarray,
               hi: np.ndarray, delta: float, events: list, end_reason: str, sat_fraction: float,
-              sat_intervals: tuple, tracked: tuple[str, ...]) -> FlightRun:
-    t = np.array([r[0] for r in rows])
-    Y = np.array([r[1] for r in rows]).reshape(t.size, triple.p)
-    YM = np.array([r[2] for r in rows]).reshape(t.size, triple.p)
-    U = np.array([r[3] for r in rows]).reshape(t.size, triple.m)
-    UD = np.array([r[4] for r in rows]).reshape(t.size, triple.m)
-    S = np.array([r[5] for r in rows]).reshape(t.size, -1)
-    flight = {
-        "alpha_deg": np.array([r[6]["alpha_deg"] for r in rows]),
-        "beta_deg": np.array([r[6]["beta_deg"] for r in rows]),
-        "nz_g": np.array([r[6]["nz_g"] for r in rows]),
-    }
-    euler = np.array([[r[6]["phi"], r[6]["theta"], r[6]["psi"]] for r in rows]).reshape(t.size, 3)
-    quat = euler_to_quaternion(euler[:, 0], euler[:, 1], euler[:, 2])
-    pos = np.array([r[7] for r in rows]).reshape(t.size, 3)
+              sat_intervals: tuple, tracked: tuple[str, ...], *, controller_hz: float) -> FlightRun:
+    t = buf["t"]
+    fl = {key: buf["flight"][:, i] for i, key in enumerate(_RECORDED)}
+    flight = {"alpha_deg": fl["alpha_deg"], "beta_deg": fl["beta_deg"], "nz_g": fl["nz_g"]}
+    quat = euler_to_quaternion(fl["phi"], fl["theta"], fl["psi"])
     limits = {n: (float(lo[i]), float(hi[i])) for i, n in enumerate(triple.inputs)}
-    metrics = flight_metrics(t, Y, YM, U, S, triple=triple, delta=delta, end_reason=end_reason,
-                             sat_fraction=sat_fraction, limits=limits)
+    metrics = flight_metrics(t, buf["y"], buf["y_m"], buf["u"], buf["s"], triple=triple, delta=delta,
+                             end_reason=end_reason, sat_fraction=sat_fraction, limits=limits)
     metrics["tracked"] = list(tracked)
-    return FlightRun(t=t, y=Y, y_ideal=YM, u=U, u_demand=UD, s=S, flight=flight, position_ft=pos,
-                     quaternion_xyzw=quat, outputs=triple.outputs, inputs=triple.inputs, limits=limits,
-                     delta=delta, events=tuple(events), end_reason=end_reason, metrics=metrics,
-                     flight_point=trim_point.flight_point.label, saturation_intervals=sat_intervals)
+    metrics["controller_hz"] = controller_hz
+    return FlightRun(t=t, y=buf["y"], y_ideal=buf["y_m"], u=buf["u"], u_demand=buf["demand"], s=buf["s"],
+                     flight=flight, position_ft=buf["pos"], quaternion_xyzw=quat, outputs=triple.outputs,
+                     inputs=triple.inputs, limits=limits, delta=delta, events=tuple(events), end_reason=end_reason,
+                     metrics=metrics, flight_point=trim_point.flight_point.label,
+                     saturation_intervals=sat_intervals)
 
 
 def flight_metrics(t: np.ndarray, Y: np.ndarray, YM: np.ndarray, U: np.ndarray, S: np.ndarray, *, triple: Any,

@@ -7,12 +7,23 @@ wraps a law for sampled use (zero-order hold) and owns its state.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
-__all__ = ["ControlLaw", "StaticSMCLaw", "Controller", "boundary_layer_unit"]
+__all__ = ["ControlLaw", "StaticSMCLaw", "Controller", "boundary_layer_unit", "matvec_source"]
+
+
+def matvec_source(M: np.ndarray, x: Sequence[str], out: str) -> list[str]:
+    """Lines of Python assigning ``out{i} = Σ_j M[i, j] * x[j]`` with M's entries as literals."""
+    lines = []
+    for i, row in enumerate(np.asarray(M, dtype=float)):
+        terms = " + ".join(f"{float(a)!r} * {v}" for a, v in zip(row, x, strict=True)) or "0.0"
+        lines.append(f"    {out}{i} = {terms}")
+    return lines
 
 
 def boundary_layer_unit(s: np.ndarray, delta: float) -> np.ndarray:
@@ -66,6 +77,10 @@ class StaticSMCLaw:
     K_a: float
     delta: float
     n_xc: int = field(default=0, init=False)
+    _FG: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_FG", np.vstack([self.F, self.G_l]))
 
     @property
     def m(self) -> int:
@@ -95,6 +110,42 @@ class StaticSMCLaw:
         """A static law has no state."""
         return np.zeros(0)
 
+    def list_law(self) -> Callable[[Sequence[float]], tuple[list[float], list[float]]]:
+        """The law as straight-line Python on floats: ``law(y) -> (u, s)`` as lists.
+
+        For the sampled loop of the JSBSim runner, where m and p are a handful and numpy's
+        per-call overhead (≈1 µs a call) costs more than the arithmetic: the matrices are
+        written into generated source as constants (see :func:`matvec_source`), the same law
+        as :meth:`u` to round-off.
+        """
+        m, p = self.F.shape
+        ys = [f"y{j}" for j in range(p)]
+        lines = ["def law(y):", f"    {', '.join(ys)}{',' if p == 1 else ''} = y"]
+        lines += matvec_source(self.F, ys, "s")
+        lines += matvec_source(self.G_l, ys, "g")
+        sq = lambda names: " + ".join(f"{v} * {v}" for v in names)  # noqa: E731
+        ss, gs = [f"s{i}" for i in range(m)], [f"g{i}" for i in range(m)]
+        kKg, KfFC, KaFC = self.k * self.K_g, self.K_f * self.FC_norm, self.K_a * self.FC_norm
+        lines.append(f"    rho = ({kKg!r} * sqrt({sq(gs)}) + {KfFC!r} * sqrt({sq(ys)}) + {KaFC!r}) / {1.0 - kKg!r}")
+        lines.append(f"    c = rho / (sqrt({sq(ss)}) + {float(self.delta)!r})")
+        lines += [f"    w{i} = g{i} + c * s{i}" for i in range(m)]
+        lines += matvec_source(-self.FCB_inv, [f"w{i}" for i in range(m)], "u")
+        lines.append(f"    return [{', '.join(f'u{i}' for i in range(m))}], [{', '.join(ss)}]")
+        namespace: dict[str, Any] = {"sqrt": math.sqrt}
+        exec("\n".join(lines), namespace)  # noqa: S102 - source built above from float constants only
+        return namespace["law"]
+
+    def u_and_s(self, y: np.ndarray, xc: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(u, s) in one pass: the same law as :meth:`u`, with the small-vector work fused for
+        the sampled loop (one matrix product for s and G_l y, norms as square roots of dots)."""
+        sg = self._FG @ y
+        m = self.F.shape[0]
+        s, g = sg[:m], sg[m:]
+        rho = (self.k * self.K_g * math.sqrt(g @ g) + self.K_f * self.FC_norm * math.sqrt(y @ y)
+               + self.K_a * self.FC_norm) / (1.0 - self.k * self.K_g)
+        u = -self.FCB_inv @ (g + (rho / (math.sqrt(s @ s) + self.delta)) * s)
+        return u, s
+
 
 class Controller:
     """A law in sampled use: zero-order hold at a fixed period, owning the law's state.
@@ -117,10 +168,26 @@ class Controller:
         """Zero the law's state."""
         self.xc = np.zeros(self.law.n_xc)
 
+    def list_stepper(self) -> Callable[[Sequence[float]], tuple[list[float], list[float]]]:
+        """``step`` on lists of floats (fast path of laws with ``list_law``; numpy otherwise)."""
+        make = getattr(self.law, "list_law", None)
+        if make is not None and self.law.n_xc == 0:
+            return make()
+
+        def step(y: list[float]) -> tuple[list[float], list[float]]:
+            u, s = self.step(np.asarray(y, dtype=float))
+            return u.tolist(), s.tolist()
+
+        return step
+
     def step(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Compute (u, s) from the sampled y, then advance the state by one period."""
-        u = self.law.u(y, self.xc)
-        s = self.law.s(y, self.xc)
+        fused = getattr(self.law, "u_and_s", None)
+        if fused is not None:
+            u, s = fused(y, self.xc)
+        else:
+            u = self.law.u(y, self.xc)
+            s = self.law.s(y, self.xc)
         if self.law.n_xc:
             # Two-stage Heun step of x_c with y held (ZOH).
             k1 = self.law.xc_dot(y, self.xc)

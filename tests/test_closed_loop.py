@@ -1,0 +1,150 @@
+"""Closed-loop flight in JSBSim (headless): scenarios, recordings read back, determinism, bad input.
+
+Short runs of the scenarios in scenarios/ with explicit tolerances on the metrics they write.
+"""
+
+import json
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rrd_reader import entity_paths, read_series
+
+from flightsmc.errors import AircraftError, SimulationError, TrimError
+from flightsmc.flight.closed_loop import FlightConfig, fly
+from flightsmc.flight.linearise import linearise
+from flightsmc.flight.trim import trim
+from flightsmc.scenario import check_design_fits, prepare_output_dir, run_scenario
+
+pytestmark = pytest.mark.jsbsim
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scenarios"))
+
+import b737_lateral  # noqa: E402
+import c172x_lateral  # noqa: E402
+import f16_lateral  # noqa: E402
+import f16_longitudinal  # noqa: E402
+
+# Tracking tolerances of the 20 s regression runs (deviation units: rad, ft/s), light turbulence:
+# a few times the RMS measured on this machine, so a broken loop (diverging, or the law's sign
+# flipped) fails while turbulence seeds and round-off do not.
+TOLERANCES = {
+    "f16_longitudinal": {"theta": 0.02, "V": 12.0},
+    "f16_lateral": {"phi": 0.08, "beta": 0.03},
+    "b737_lateral": {"phi": 0.08, "beta": 0.03},
+    "c172x_lateral": {"phi": 0.3, "beta": 0.06},
+}
+
+
+@pytest.fixture(scope="module")
+def f16_runs(tmp_path_factory):
+    out = tmp_path_factory.mktemp("f16_long")
+    return out, run_scenario(f16_longitudinal.SPEC, out=out, duration_s=20.0, seed=3, quiet=True)
+
+
+@pytest.mark.parametrize("module", [f16_longitudinal, f16_lateral, b737_lateral, c172x_lateral],
+                         ids=lambda m: m.__name__)
+def test_scenario_short_run_is_stable_and_tracks(module, tmp_path):
+    spec = module.SPEC
+    summary = run_scenario(spec, out=tmp_path, duration_s=20.0, seed=1, quiet=True)
+    assert len(summary["runs"]) == len(spec.flight_points)
+    data = json.loads((tmp_path / "summary.json").read_text())
+    for row in data["runs"]:
+        assert row["stable"] and row["end_reason"] == "completed", row
+        assert row["boundary_layer_reached"]
+        for name, tol in TOLERANCES[spec.name].items():
+            assert row["tracking_rms"][name] < tol, (row["flight_point"], name, row["tracking_rms"][name])
+        assert 0.0 <= row["saturation_fraction"] <= 1.0
+        assert Path(row["rrd"]).exists()
+        stem = Path(row["rrd"]).with_suffix("").name
+        metrics = json.loads((tmp_path / f"{stem}.metrics.json").read_text())
+        assert metrics["stable"] and metrics["controller_hz"] == pytest.approx(spec.controller_hz, rel=0.3)
+
+
+def test_recording_matches_metrics(f16_runs):
+    """The series read back from the .rrd reproduce the metrics JSON (tracking RMS, ||s|| <= delta)."""
+    out, summary = f16_runs
+    row = summary["runs"][0]
+    series = read_series(row["rrd"])
+    metrics = json.loads((out / (Path(row["rrd"]).with_suffix("").name + ".metrics.json")).read_text())
+    for name in ("q", "V", "theta"):
+        t, measured = series[f"/outputs/{name}/measured"]
+        _, ideal = series[f"/outputs/{name}/ideal"]
+        rms = float(np.sqrt(np.mean((measured - ideal) ** 2)))
+        assert rms == pytest.approx(metrics["tracking"][name]["rms"], rel=1e-9, abs=1e-12)
+    assert t[-1] == pytest.approx(20.0, abs=0.02)
+    _, s_norm = series["/switching/norm"]
+    _, delta = series["/switching/delta"]
+    first = int(np.argmax(s_norm <= delta[0]))
+    assert s_norm[first] <= delta[0] and t[first] == pytest.approx(metrics["reach_time_s"], abs=1e-6)
+    for name in ("elevator", "throttle"):
+        _, applied = series[f"/inputs/{name}/applied"]
+        _, lo = series[f"/inputs/{name}/min"]
+        _, hi = series[f"/inputs/{name}/max"]
+        assert np.all(applied >= lo[0] - 1e-12) and np.all(applied <= hi[0] + 1e-12)
+    assert {"/world/aircraft", "/world/trajectory", "/events", "/flight/alpha_deg"} <= entity_paths(row["rrd"])
+
+
+def test_same_seed_gives_the_same_recording(f16_runs, tmp_path):
+    out, summary = f16_runs
+    spec = replace(f16_longitudinal.SPEC, flight_points=f16_longitudinal.SPEC.flight_points[:1])
+    again = run_scenario(spec, out=tmp_path, duration_s=20.0, seed=3, quiet=True)
+    a, b = read_series(summary["runs"][0]["rrd"]), read_series(again["runs"][0]["rrd"])
+    assert a.keys() == b.keys()
+    for key in a:
+        np.testing.assert_array_equal(a[key][1], b[key][1], err_msg=key)
+    other = run_scenario(spec, out=tmp_path / "other", duration_s=20.0, seed=4, quiet=True)
+    c = read_series(other["runs"][0]["rrd"])
+    assert not np.array_equal(a["/outputs/V/measured"][1], c["/outputs/V/measured"][1])
+
+
+@pytest.fixture(scope="module")
+def f16_design():
+    from flightsmc.scenario import design_for
+
+    spec = f16_longitudinal.SPEC
+    tp = trim(spec.aircraft, spec.design_point)
+    return tp, design_for(linearise(tp, spec.channel), method="auto", options=spec.design_options)
+
+
+def test_regulation_from_an_offset(f16_design):
+    """No command: from q = 0.05 rad/s off trim the loop returns to trim (thesis-style regulation)."""
+    tp, design = f16_design
+    run = fly(design, tp, FlightConfig(duration_s=15.0, initial_offset={"q": 0.05}))
+    assert run.stable and run.metrics["reach_time_s"] is not None
+    assert abs(run.y[-1, 0]) < 1e-3 and abs(run.y[-1, 2]) < 2e-3  # q [rad/s], theta [rad]
+
+
+def test_a_destabilising_law_ends_the_run_with_a_reason(f16_design):
+    """The law's sign flipped: the run must end with a divergence reason, not an exception."""
+    tp, design = f16_design
+    bad = replace(design, matrices=dict(design.matrices) | {"G_l": -10.0 * design.matrices["G_l"]})
+    run = fly(bad, tp, FlightConfig(duration_s=60.0, initial_offset={"q": 0.05}))
+    assert not run.stable and run.end_reason.startswith("diverged")
+    assert run.events[-1][1] == "ERROR"
+
+
+def test_bad_input_is_refused_before_flying(f16_design, tmp_path):
+    tp, design = f16_design
+    from flightsmc.flight.aircraft import load_aircraft
+
+    f16 = load_aircraft("f16")
+    with pytest.raises(SimulationError, match="made for aircraft 'f16', not 'c172x'"):
+        check_design_fits(design, load_aircraft("c172x"), "lateral_full")
+    with pytest.raises(SimulationError, match="do not match channel 'lateral_full'"):
+        check_design_fits(design, f16, "lateral_full")
+    with pytest.raises(AircraftError, match="no channel 'nope'"):
+        check_design_fits(design, f16, "nope")
+    with pytest.raises(TrimError):
+        trim("f16", "mach=0.5,alt_ft=60000")
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(SimulationError, match="cannot create the output directory"):
+        prepare_output_dir(blocker / "sub")
+    created = prepare_output_dir(tmp_path / "new" / "dir")
+    assert created.is_dir()
+    with pytest.raises(SimulationError, match=r"command on .alpha.: the design.s outputs are"):
+        from flightsmc.flight.closed_loop import Command
+
+        fly(design, tp, FlightConfig(duration_s=1.0, commands=(Command("alpha", "step", 0.01),)))
