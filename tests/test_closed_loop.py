@@ -148,3 +148,18 @@ def test_bad_input_is_refused_before_flying(f16_design, tmp_path):
         from flightsmc.flight.closed_loop import Command
 
         fly(design, tp, FlightConfig(duration_s=1.0, commands=(Command("alpha", "step", 0.01),)))
+
+
+def test_uncertainty_hooks(f16_design):
+    """Sensor noise and bias, an actuator lag and a property change are applied and validated."""
+    tp, design = f16_design
+    base = fly(design, tp, FlightConfig(duration_s=5.0, initial_offset={"q": 0.02}))
+    noisy = fly(design, tp, FlightConfig(duration_s=5.0, initial_offset={"q": 0.02}, sensor_bias={"theta": 0.01},
+                                         sensor_noise={"q": 1e-3}, actuator_tau_s={"elevator": 0.05}, noise_seed=1))
+    assert noisy.stable
+    # The recorded theta is the biased measurement: it starts 0.01 rad off trim.
+    assert noisy.y[0, 2] - base.y[0, 2] == pytest.approx(0.01, abs=1e-9)
+    with pytest.raises(SimulationError, match=r"sensor_noise: \['alpha'\] are not signals"):
+        fly(design, tp, FlightConfig(duration_s=1.0, sensor_noise={"alpha": 0.1}))
+    with pytest.raises(AircraftError, match="has no property 'aero/no-such-thing'"):
+        fly(design, tp, FlightConfig(duration_s=1.0, properties={"aero/no-such-thing": 1.0}))

@@ -127,6 +127,18 @@ class FlightConfig:
         Ground contact below this height.
     sample_every : int
         Record every k-th controller step.
+    properties : mapping of str to float
+        JSBSim properties written after the trim is placed and before the flight (uncertainty:
+        mass, CG, aerodynamic scaling ...); each must exist in the model.
+    sensor_noise : mapping of output name to float
+        Standard deviation of white noise added to that measured output (its unit), per sample.
+    sensor_bias : mapping of output name to float
+        Constant bias added to that measured output.
+    actuator_tau_s : mapping of input name to float
+        Time constant of a first-order lag between the clipped command and the JSBSim input
+        (actuator bandwidth uncertainty); absent inputs have none.
+    noise_seed : int
+        Seed of the sensor noise.
     """
 
     duration_s: float = 30.0
@@ -140,6 +152,11 @@ class FlightConfig:
     nz_limits: tuple[float, float] = (-4.0, 9.5)
     min_agl_ft: float = 20.0
     sample_every: int = 1
+    properties: Mapping[str, float] = field(default_factory=dict)
+    sensor_noise: Mapping[str, float] = field(default_factory=dict)
+    sensor_bias: Mapping[str, float] = field(default_factory=dict)
+    actuator_tau_s: Mapping[str, float] = field(default_factory=dict)
+    noise_seed: int = 0
 
 
 @dataclass(frozen=True)
@@ -317,6 +334,24 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
     if cfg.turbulence is not None:
         for prop, value in cfg.turbulence.properties().items():
             s.fdm[prop] = value
+    for prop, value in cfg.properties.items():
+        s.set(prop, value)  # AircraftError if the model has no such property
+    for what, mapping, pool in (("sensor_noise", cfg.sensor_noise, triple.outputs),
+                                ("sensor_bias", cfg.sensor_bias, triple.outputs),
+                                ("actuator_tau_s", cfg.actuator_tau_s, triple.inputs)):
+        unknown = sorted(set(mapping) - set(pool))
+        if unknown:
+            raise SimulationError(f"{what}: {unknown} are not signals of the design (it has {list(pool)})")
+    noise_sd = [float(cfg.sensor_noise.get(n, 0.0)) for n in triple.outputs]
+    bias = [float(cfg.sensor_bias.get(n, 0.0)) for n in triple.outputs]
+    noisy = any(noise_sd) or any(bias)
+    rng = np.random.default_rng(cfg.noise_seed)
+    noise = (rng.standard_normal((n_steps + 1, triple.p)) * noise_sd + bias).tolist() if noisy else None
+    # First-order actuator lag, exact over one controller period: a <- a + (1 - e^{-T/tau}) (cmd - a).
+    lag = [1.0 - math.exp(-T / cfg.actuator_tau_s[n]) if cfg.actuator_tau_s.get(n, 0.0) > 0 else 1.0
+           for n in triple.inputs]
+    lagged = any(g < 1.0 for g in lag)
+    act = u0.tolist()
     out_nodes = [s.node(ac.outputs[n].property) for n in triple.outputs]
     out_scale = np.array([ac.outputs[n].scale for n in triple.outputs])
     in_nodes = [[s.node(p) for p in ac.inputs[n].properties] for n in triple.inputs]
@@ -352,6 +387,8 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
     for k in range(n_steps + 1):
         t = k * T
         dy = [c * g() - y for c, g, y in zip(sc_l, out_get, y0_l, strict=True)]
+        if noisy:
+            dy = [d + w for d, w in zip(dy, noise[k], strict=True)]
         alpha, nz, agl = get_alpha(), get_nz(), get_agl()
         if any(v != v for v in dy):
             end_reason = "diverged: NaN in the outputs"
@@ -389,7 +426,9 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
             rec.append((t, dy, k, cmd, demand, sw, [g() for g in rec_get]))
         if k == n_steps:
             break
-        for setters, v in zip(in_set, cmd, strict=True):
+        if lagged:
+            act = [a + g * (c - a) for a, g, c in zip(act, lag, cmd, strict=True)]
+        for setters, v in zip(in_set, act if lagged else cmd, strict=True):
             for set_value in setters:
                 set_value(v)
         u_prev = cmd
