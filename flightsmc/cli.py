@@ -16,19 +16,25 @@ from .errors import FlightSmcError
 __all__ = ["build_parser", "main"]
 
 
+#: Modules whose ``register(subparsers)`` adds sub-commands, in help order.
+_COMMAND_MODULES = (
+    "flightsmc.flight.commands",
+    "flightsmc.commands",
+    "flightsmc.bench",
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every registered sub-command."""
-    from . import bench, commands
-    from .flight import commands as flight_commands
+    import importlib
 
     parser = argparse.ArgumentParser(
         prog="flightsmc",
         description="Robust output-feedback sliding-mode flight control (design, simulate, fly).",
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-    commands.register(sub)
-    flight_commands.register(sub)
-    bench.register(sub)
+    for name in _COMMAND_MODULES:
+        importlib.import_module(name).register(sub)
     return parser
 
 
