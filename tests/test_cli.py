@@ -64,6 +64,9 @@ def test_design_then_simulate_writes_json_metrics_and_rrd(triple_492, tmp_path, 
         ("672", ["design", "--method", "static"], "method='observer'"),
         ("missing", ["analyze"], "cannot read the triple file"),
         ("492", ["simulate-x0"], "--x0: expected"),
+        ("uncontrollable", ["design"], "not controllable"),
+        ("rank_cb", ["design", "--method", "static"], "rank(CB)=1 < m=2"),
+        ("shapes", ["analyze"], "B: expected shape 2x?, got 1x1"),
     ],
 )
 def test_user_errors_exit_2_without_traceback(tmp_path, setup, args, message):
@@ -74,6 +77,17 @@ def test_user_errors_exit_2_without_traceback(tmp_path, setup, args, message):
         path = thesis_triple("thesis-6.7.2").save(tmp_path / "t672.json")
     elif setup == "missing":
         path = tmp_path / "absent.json"
+    elif setup == "uncontrollable":
+        path = tmp_path / "unc.json"
+        path.write_text(json.dumps({"A": [[-1, 0, 0], [0, -2, 0], [0, 0, 1]], "B": [[1, 0], [0, 1], [0, 0]],
+                                    "C": [[1, 0, 0], [0, 1, 0], [0, 0, 1]]}))
+    elif setup == "rank_cb":
+        path = tmp_path / "cb.json"
+        path.write_text(json.dumps({"A": [[0, 1, 0], [0, 0, 1], [-1, -2, -3]], "B": [[0, 0], [1, 0], [0, 1]],
+                                    "C": [[1, 0, 0], [0, 1, 0]]}))
+    elif setup == "shapes":
+        path = tmp_path / "shapes.json"
+        path.write_text(json.dumps({"A": [[0, 1], [0, 0]], "B": [[1]], "C": [[1, 0]]}))
     else:
         path = thesis_triple("thesis-4.9.2").save(tmp_path / "t492.json")
     if args[0] == "simulate-x0":
