@@ -17,7 +17,8 @@ from .canonical import CanonicalForm, canonical_form, rank_tol
 from .errors import StructureError
 from .triple import DesignTriple
 
-__all__ = ["Analysis", "analyze", "invariant_zeros", "is_controllable", "is_observable", "METHODS"]
+__all__ = ["Analysis", "analyze", "invariant_zeros", "is_controllable", "is_observable", "METHODS",
+           "require_regular_form_assumptions"]
 
 METHODS = ("static", "compensator", "observer")
 
@@ -231,3 +232,30 @@ def analyze(triple: DesignTriple, *, rtol: float = 1e-9) -> Analysis:
         kimura_davison=kd, method=method, reason=reason,
         open_loop_poles=np.sort_complex(np.linalg.eigvals(A)),
     )
+
+
+def require_regular_form_assumptions(an: Analysis, *, method: str, zeros_effect: str) -> None:
+    """Refuse a triple that breaks what the static and compensator designs assume (§4.2, §5.2).
+
+    Assumption A1 ((A, B) controllable), p >= m, assumption A2 (rank(CB) = m) and stable invariant
+    zeros; ``zeros_effect`` says, for the message, what unstable zeros would do in ``method``.
+
+    Raises
+    ------
+    StructureError
+        Naming the condition that fails and the method to try instead.
+    """
+    if not an.controllable:
+        raise StructureError(f"(A, B) is not controllable (assumption A1 of §4.2, needed by the {method} design): "
+                             "remove uncontrollable states or add inputs")
+    if an.p < an.m:
+        raise StructureError(f"p={an.p} outputs < m={an.m} inputs: the {method} design needs p >= m")
+    if an.rank_CB < an.m:
+        raise StructureError(
+            f"rank(CB)={an.rank_CB} < m={an.m} (assumption A2 of §4.2): the static and compensator "
+            "designs need rank(CB)=m; try method='observer' or outputs with relative degree one"
+        )
+    if not an.minimum_phase:
+        zeros = ", ".join(_fmt_complex(z) for z in an.invariant_zeros if z.real >= -ZERO_TOL)
+        raise StructureError(f"invariant zero(s) {zeros} are not stable; {zeros_effect}: try method='observer' "
+                             "(Chapter 6)")

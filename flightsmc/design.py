@@ -12,7 +12,7 @@ import numpy as np
 
 from .analysis import complex_pairs
 from .errors import DesignError, TripleError
-from .triple import DesignTriple, as_matrix
+from .triple import DesignTriple, as_matrix, to_jsonable
 
 __all__ = ["DESIGN_FORMAT", "SMCDesign", "load_design"]
 
@@ -81,7 +81,7 @@ class SMCDesign:
             "gains": {k: float(v) for k, v in self.gains.items()},
             "sliding_poles": complex_pairs(self.sliding_poles),
             "robustness": {k: float(v) for k, v in self.robustness.items()},
-            "info": _jsonable(self.info),
+            "info": to_jsonable(self.info),
             "triple": self.triple.to_dict(),
         }
 
@@ -124,24 +124,6 @@ class SMCDesign:
             robustness=dict(data.get("robustness", {})),
             info=dict(data.get("info", {})),
         )
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        if np.iscomplexobj(value):
-            return complex_pairs(value)
-        return value.tolist()
-    if isinstance(value, complex):
-        return [value.real, value.imag]
-    if isinstance(value, np.generic):
-        return value.item()
-    if hasattr(value, "to_dict"):
-        return _jsonable(value.to_dict())
-    return value
 
 
 def load_design(path: str | Path) -> SMCDesign:

@@ -22,7 +22,7 @@ import numpy as np
 
 from .errors import TripleError
 
-__all__ = ["TRIPLE_FORMAT", "DesignTriple", "as_matrix", "load_triple"]
+__all__ = ["TRIPLE_FORMAT", "DesignTriple", "as_matrix", "load_triple", "to_jsonable"]
 
 TRIPLE_FORMAT = "flightsmc.triple/1"
 
@@ -253,7 +253,7 @@ class DesignTriple:
             "inputs": list(self.inputs),
             "outputs": list(self.outputs),
             "units": dict(self.units),
-            "operating_point": _jsonable(self.operating_point),
+            "operating_point": to_jsonable(self.operating_point),
         }
 
     @classmethod
@@ -326,17 +326,25 @@ class DesignTriple:
         )
 
 
-def _jsonable(value: Any) -> Any:
+def to_jsonable(value: Any) -> Any:
+    """``value`` with numpy arrays and scalars as lists and numbers, complex numbers as ``[re, im]``
+    pairs, non-finite floats as ``None``, and objects with ``to_dict()`` as their dicts."""
     if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): to_jsonable(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
+        return [to_jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
-        return value.tolist()
+        if np.iscomplexobj(value):
+            return [[float(v.real), float(v.imag)] for v in value.ravel()]
+        return to_jsonable(value.tolist())
+    if isinstance(value, (complex, np.complexfloating)):
+        return [float(value.real), float(value.imag)]
     if isinstance(value, np.generic):
-        return value.item()
+        return to_jsonable(value.item())
     if isinstance(value, float) and not math.isfinite(value):
         return None
+    if hasattr(value, "to_dict"):
+        return to_jsonable(value.to_dict())
     return value
 
 

@@ -47,7 +47,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.optimize as so
 
-from ..analysis import Analysis, analyze, complex_pairs, is_controllable, is_observable
+from ..analysis import analyze, complex_pairs, is_controllable, is_observable, require_regular_form_assumptions
 from ..canonical import CanonicalForm, canonical_form
 from ..design import SMCDesign
 from ..errors import DesignError, RegionError, StructureError
@@ -285,26 +285,6 @@ def _choose_D2(cf: CanonicalForm, H1t: np.ndarray, Kc1: np.ndarray, region: Pole
     return E @ cf.T_m.T, f"observer gain on (H1_tilde, K_c1): eig(H) placed by {placement.method}"
 
 
-def _check_structure(an: Analysis) -> None:
-    """Assumptions A1, A2 of §4.2 and stable zeros, which the compensator design keeps (§5.2)."""
-    if not an.controllable:
-        raise StructureError("(A, B) is not controllable (assumption A1 of §4.2, needed by Lemma 5.1): "
-                             "remove uncontrollable states or add inputs")
-    if an.p < an.m:
-        raise StructureError(f"p={an.p} outputs < m={an.m} inputs: the compensator design needs p >= m")
-    if an.rank_CB < an.m:
-        raise StructureError(
-            f"rank(CB)={an.rank_CB} < m={an.m} (assumption A2 of §4.2): the static and compensator "
-            "designs need rank(CB)=m; try method='observer' or outputs with relative degree one"
-        )
-    if not an.minimum_phase:
-        zeros = ", ".join(f"{z.real:.4g}{z.imag:+.4g}j" for z in an.invariant_zeros if z.real >= -1e-7)
-        raise StructureError(
-            f"invariant zero(s) {zeros} are not stable; they stay in the augmented sliding motion "
-            "(§5.3.1), which no compensator of eq. 5.2 can move: try method='observer' (Chapter 6)"
-        )
-
-
 def _order(cf: CanonicalForm, requested: int | None) -> tuple[int, int]:
     """(q, q_min) with the errors for a too-small order."""
     n, p, mp, r = cf.n, cf.p, cf.m_prime, cf.r
@@ -437,7 +417,9 @@ def design_compensator(triple: DesignTriple, options: CompensatorOptions | None 
     comp_region = opts.compensator_region if opts.compensator_region is not None else region
     comp_region.validate()
     an = analyze(triple)
-    _check_structure(an)
+    require_regular_form_assumptions(
+        an, method="compensator",
+        zeros_effect="they stay in the augmented sliding motion (§5.3.1), which no compensator of eq. 5.2 can move")
     A, B, C = triple.A, triple.B, triple.C
     cf = canonical_form(A, B, C)
     n, m, p, r, mp = cf.n, cf.m, cf.p, cf.r, cf.m_prime

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.optimize as so
 
-from ..analysis import analyze, complex_pairs
+from ..analysis import analyze, complex_pairs, require_regular_form_assumptions
 from ..canonical import CanonicalForm, canonical_form
 from ..design import SMCDesign
 from ..errors import DesignError, StructureError
@@ -290,20 +290,9 @@ def design_static(triple: DesignTriple, options: StaticOptions | None = None) ->
     region.validate()
     an = analyze(triple)
     A, B, C = triple.A, triple.B, triple.C
-    if not an.controllable:
-        raise StructureError("(A, B) is not controllable (assumption A1 of §4.2): "
-                             "remove uncontrollable states or add inputs")
-    if an.rank_CB < an.m:
-        raise StructureError(
-            f"rank(CB)={an.rank_CB} < m={an.m} (assumption A2 of §4.2): the static and compensator "
-            "designs need rank(CB)=m; try method='observer' or outputs with relative degree one"
-        )
-    if not an.minimum_phase:
-        zeros = ", ".join(f"{z.real:.4g}{z.imag:+.4g}j" for z in an.invariant_zeros if z.real >= -1e-7)
-        raise StructureError(
-            f"invariant zero(s) {zeros} are not stable; they would be sliding poles (eq. 4.58), so "
-            "the static design cannot be stable: try method='observer' (Chapter 6)"
-        )
+    require_regular_form_assumptions(
+        an, method="static",
+        zeros_effect="they would be sliding poles (eq. 4.58), so the static design cannot be stable")
     if not an.kimura_davison:
         raise StructureError(
             f"Kimura-Davison fails on the working triple: p + m' + r - 1 = "
