@@ -260,6 +260,26 @@ def _polish_K(cf: CanonicalForm, K0: np.ndarray, region: PoleRegion, *, gain_wei
     return best["k"].reshape(m, q)
 
 
+def _whole_sliding_matrix_search(cf: CanonicalForm, K: np.ndarray, region: PoleRegion, *,
+                                 seed: int) -> tuple[np.ndarray, str]:
+    """Also place the whole sliding matrix A11ˢ = A11 - A12 K C1 (zeros included) when the zeros
+    lie in the region, and keep whichever K gives the better-conditioned A11ˢ.
+
+    The zeros do not move with K (eq. 4.58), so when they are inside the region the triple
+    (A11, A12, C1) is itself a valid placement problem whose optimum accounts for how the zeros'
+    eigenvectors couple with the assigned ones, which the working triple alone cannot see.
+    """
+    if K.size == 0 or cf.n - cf.m < 2 or (cf.r and not region.contains(cf.invariant_zeros)):
+        return K, "working triple"
+    try:
+        whole = place_output_feedback(cf.A11, cf.A12, cf.C1, region, seed=seed)
+    except DesignError:
+        return K, "working triple"
+    if _eigvec_condition(cf.sliding_matrix(whole.K)) < _eigvec_condition(cf.sliding_matrix(K)):
+        return whole.K, f"whole sliding matrix ({whole.method})"
+    return K, "working triple"
+
+
 def design_static(triple: DesignTriple, options: StaticOptions | None = None) -> SMCDesign:
     """Static output-feedback sliding-mode design of thesis Chapter 4.
 
@@ -307,8 +327,8 @@ def design_static(triple: DesignTriple, options: StaticOptions | None = None) ->
         K1 = placement.K
     else:
         K1 = np.zeros((cf.m_prime, p - m))
-    K = cf.K_from_K1(K1)
-    K = _polish_K(cf, K, region, gain_weight=1e-2, time_budget_s=0.5)
+    K = _polish_K(cf, cf.K_from_K1(K1), region, gain_weight=1e-2, time_budget_s=0.5)
+    K, sliding_search = _whole_sliding_matrix_search(cf, K, region, seed=opts.seed)
     F = cf.F(K, np.linalg.inv(cf.B2) if opts.F2 == "inverse_B2" else None)
     A11s = cf.sliding_matrix(K)
     sliding_poles = np.sort_complex(np.linalg.eigvals(A11s)) if A11s.size else np.zeros(0, complex)
@@ -337,6 +357,7 @@ def design_static(triple: DesignTriple, options: StaticOptions | None = None) ->
         "working_triple": {"A11_tilde": A11t, "B1_tilde": B1t, "C1_tilde": C1t},
         "K1": K1,
         "placement_method": None if placement is None else placement.method,
+        "sliding_search": sliding_search,
         "robustness_working": None if working is None else working.to_dict(),
         "robustness_open_loop": robustness_measures(A).to_dict(),
         "lambda_max_L": reach["lambda_max_L"],
