@@ -127,7 +127,7 @@ def run_summary_row(run: FlightRun, rrd: Path) -> dict[str, Any]:
         "stable": run.stable,
         "end_reason": run.end_reason,
         "boundary_layer_reached": m["reach_time_s"] is not None,
-        "boundary_layer_fraction": m.get("boundary_layer_fraction"),
+        "boundary_layer_fraction": m["boundary_layer_fraction"] if m["reach_time_s"] is not None else None,
         "tracking_rms": {k: v["rms"] for k, v in m["tracking"].items()},
         "saturation_fraction": m["saturation_fraction"],
         "chattering": m["chattering_per_s"],
@@ -196,13 +196,15 @@ def run_scenario(spec: ScenarioSpec, *, out: Path, duration_s: float | None = No
 
 
 def print_table(summary: Mapping[str, Any]) -> None:
-    """The per-run summary table."""
+    """The per-run summary table (``in BL``: share of the run, after ‖s‖ first reached δ, spent in the
+    boundary layer ‖s‖ <= δ; ``sat.``: share of controller steps with an input at a position or rate limit)."""
     runs = summary["runs"]
     outs = list(runs[0]["tracking_rms"]) if runs else []
-    head = f"{'flight point':<26}{'stable':>7}{'s in BL':>8}" + "".join(f"{'rms ' + o:>12}" for o in outs)
+    head = f"{'flight point':<26}{'stable':>7}{'in BL':>7}" + "".join(f"{'rms ' + o:>12}" for o in outs)
     print(head + f"{'sat.':>7}{'chatter':>9}  end")
     for r in runs:
-        line = f"{r['flight_point']:<26}{r['stable']!s:>7}{r['boundary_layer_reached']!s:>8}"
+        frac = r["boundary_layer_fraction"]
+        line = f"{r['flight_point']:<26}{r['stable']!s:>7}{'never' if frac is None else f'{frac:.0%}':>7}"
         line += "".join(f"{r['tracking_rms'][o]:>12.4g}" for o in outs)
         line += f"{r['saturation_fraction']:>7.2f}{r['chattering']:>9.3f}  {r['end_reason']}"
         print(line)

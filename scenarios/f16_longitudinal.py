@@ -10,6 +10,10 @@ model following of the output error (§7.3.1): a pitch-attitude doublet then an 
 tracked through an LQR ideal model; the controller runs at 60 Hz (the F-16's digital flight
 control computer runs at 64 Hz) against JSBSim's 120 Hz; one Rerun recording and one metrics JSON per flight point.
 
+The boundary layer δ = 0.3 is about twice the RMS of ‖s‖ that light turbulence produces here
+(≈ 0.14, measured), so that turbulence does not push the switching term out of its linear
+region (chattering); δ hardly changes the response (§2.3.5).
+
     python scenarios/f16_longitudinal.py --out out/f16_longitudinal [--duration 60] [--seed 0] [--spawn]
 """
 
@@ -28,7 +32,7 @@ SPEC = ScenarioSpec(
               Command("V", "step", 10.0, start_s=15.0)),
     tracked=("theta", "V"),
     turbulence=Turbulence(kind="dryden", severity=3, windspeed_20ft_fps=15.0),
-    design_options={"region": "re_max=-1,abs_max=10"},
+    design_options={"region": "re_max=-1,abs_max=10", "delta": 0.3},
     duration_s=60.0,
     controller_hz=60.0,
 )

@@ -53,6 +53,8 @@ def test_scenario_short_run_is_stable_and_tracks(module, tmp_path):
     for row in data["runs"]:
         assert row["stable"] and row["end_reason"] == "completed", row
         assert row["boundary_layer_reached"]
+        # ||s|| stays in the boundary layer for most of the run (turbulence pushes it out now and then).
+        assert row["boundary_layer_fraction"] >= 0.8, row
         for name, tol in TOLERANCES[spec.name].items():
             assert row["tracking_rms"][name] < tol, (row["flight_point"], name, row["tracking_rms"][name])
         assert 0.0 <= row["saturation_fraction"] <= 1.0
