@@ -39,7 +39,6 @@ Design procedure:
 
 from __future__ import annotations
 
-import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -172,7 +171,7 @@ def _split(K_hat: np.ndarray, mp: int, pm: int) -> tuple[np.ndarray, np.ndarray,
 
 
 def _polish(cf: CanonicalForm, starts: list[np.ndarray], q: int, region: PoleRegion, *,
-            gain_weight: float, time_budget_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            gain_weight: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Refine K̂1 and the free blocks K2, K_c2 so that A11ᵈ (zeros included) is as normal as possible.
 
     The augmented counterpart of :func:`flightsmc.smc.static._polish_K`: minimises
@@ -217,14 +216,11 @@ def _polish(cf: CanonicalForm, starts: list[np.ndarray], q: int, region: PoleReg
             return 1e6
         return float(np.log(kw) + gain_weight * np.sum(v**2) / scale**2)
 
-    t0 = time.perf_counter()
     best_v, best_J = None, np.inf
     for K_start in starts:
         v = np.concatenate([K_start.ravel(), np.zeros(n_free)])
         J = cost(v)
-        for _ in range(3):
-            if time.perf_counter() - t0 > time_budget_s:
-                break
+        for _ in range(3):  # evaluation-bounded, so the result never depends on machine load
             res = so.minimize(cost, v, method="Nelder-Mead",
                               options={"maxfev": min(100 * v.size, 1000), "xatol": 1e-8, "fatol": 1e-10})
             if res.fun < J - 1e-12:
@@ -438,7 +434,7 @@ def design_compensator(triple: DesignTriple, options: CompensatorOptions | None 
     embedded = _static_embedding(cf, q, region, opts.seed)
     if embedded is not None:
         starts.append(embedded)
-    polished = _polish(cf, starts, q, _shrunk(region), gain_weight=1e-2, time_budget_s=0.6)
+    polished = _polish(cf, starts, q, _shrunk(region), gain_weight=1e-2)
     free0 = (np.zeros((m - mp, p - m)), np.zeros((m - mp, q)))
     candidates = [("polished", polished), (placement.method, (starts[0], *free0))]
 

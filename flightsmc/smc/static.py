@@ -14,7 +14,6 @@ Design procedure (§4.8):
 
 from __future__ import annotations
 
-import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -197,10 +196,6 @@ def design_N(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarray, *, alph
     return best
 
 
-class _OutOfTimeError(Exception):
-    """Raised inside an objective when the polish's time budget is spent."""
-
-
 def _eigvec_condition(M: np.ndarray) -> float:
     """K(W) of §4.6.2: 2-norm condition number of the unit-norm eigenvector matrix of M."""
     _, W = np.linalg.eig(M)
@@ -217,11 +212,12 @@ def default_reach_rate(sliding_poles: np.ndarray, opts: StaticOptions) -> float:
 
 
 def _polish_K(cf: CanonicalForm, K0: np.ndarray, region: PoleRegion, *, gain_weight: float,
-              time_budget_s: float) -> np.ndarray:
+              max_evals: int = 1200) -> np.ndarray:
     """Refine K so that A11ˢ = A11 - A12 K C1 (zeros included) is as normal as possible.
 
     Minimises log K(W) of A11ˢ + gain_weight ‖K‖_F² / max(‖K0‖_F, 1)² with the assignable poles
-    eig(Ã11 - A122 K C̃1) kept inside ``region`` (Nelder–Mead, stopped after ``time_budget_s``);
+    eig(Ã11 - A122 K C̃1) kept inside ``region`` (Nelder–Mead restarts, ``max_evals`` cost
+    evaluations in all, so that the result depends on the inputs only, never on machine load);
     returns K0 if nothing better is found. The free block K2 of eq. 4.60, which the thesis sets
     to zero, is part of the search: it moves no pole but changes the eigenvectors.
     """
@@ -230,12 +226,9 @@ def _polish_K(cf: CanonicalForm, K0: np.ndarray, region: PoleRegion, *, gain_wei
         return K0
     A11t, A122, C1t = cf.A11_tilde, cf.A122, cf.C1_tilde
     K0_norm2 = max(float(np.sum(K0**2)), 1.0)
-    deadline = time.perf_counter() + time_budget_s
     best = {"J": np.inf, "k": K0.ravel().copy()}
 
     def cost(k: np.ndarray) -> float:
-        if time.perf_counter() > deadline:
-            raise _OutOfTimeError
         K = k.reshape(m, q)
         if A11t.size:
             viol = region.violation(np.linalg.eigvals(A11t - A122 @ K @ C1t))
@@ -248,15 +241,13 @@ def _polish_K(cf: CanonicalForm, K0: np.ndarray, region: PoleRegion, *, gain_wei
         return J
 
     cost(K0.ravel())
-    try:
-        for _ in range(3):
-            J_before = best["J"]
-            so.minimize(cost, best["k"], method="Nelder-Mead",
-                        options={"maxfev": 400 * K0.size, "xatol": 1e-8, "fatol": 1e-10})
-            if best["J"] > J_before - 1e-9:
-                break
-    except _OutOfTimeError:
-        pass
+    per_run = max(max_evals // 3, 50)
+    for _ in range(3):
+        J_before = best["J"]
+        so.minimize(cost, best["k"], method="Nelder-Mead",
+                    options={"maxfev": per_run, "xatol": 1e-8, "fatol": 1e-10})
+        if best["J"] > J_before - 1e-9:
+            break
     return best["k"].reshape(m, q)
 
 
@@ -327,7 +318,7 @@ def design_static(triple: DesignTriple, options: StaticOptions | None = None) ->
         K1 = placement.K
     else:
         K1 = np.zeros((cf.m_prime, p - m))
-    K = _polish_K(cf, cf.K_from_K1(K1), region, gain_weight=1e-2, time_budget_s=0.5)
+    K = _polish_K(cf, cf.K_from_K1(K1), region, gain_weight=1e-2)
     K, sliding_search = _whole_sliding_matrix_search(cf, K, region, seed=opts.seed)
     F = cf.F(K, np.linalg.inv(cf.B2) if opts.F2 == "inverse_B2" else None)
     A11s = cf.sliding_matrix(K)
