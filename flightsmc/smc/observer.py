@@ -584,7 +584,7 @@ def _robust_gain(
 
 def design_uncertainty_distribution(
     A: np.ndarray, B: np.ndarray, C: np.ndarray, region: PoleRegion, *, B1_weight: float = 1.0,
-    seed: int = 0, time_budget_s: float = 1.0,
+    seed: int = 0, time_budget_s: float = 30.0,
 ) -> tuple[np.ndarray, dict[str, Any]]:
     """K (n x p) with (A, K, C) minimum phase, CK = I, zeros robustly in ``region``, K close to B.
 
