@@ -46,21 +46,31 @@ def null_space(M: np.ndarray, *, rtol: float = 1e-9) -> np.ndarray:
     return Vt[r:].T.copy()
 
 
+def _orth(M: np.ndarray, tol: float) -> np.ndarray:
+    """Orthonormal basis of range(M) from the singular values above the absolute ``tol``."""
+    if M.size == 0:
+        return np.zeros((M.shape[0], 0))
+    U, sv, _ = np.linalg.svd(M, full_matrices=False)
+    return U[:, : int(np.sum(sv > tol))]
+
+
 def unobservable_subspace(A: np.ndarray, C: np.ndarray, *, rtol: float = 1e-9) -> np.ndarray:
     """Orthonormal basis of the unobservable subspace of the pair (A, C).
 
     Grows an orthonormal basis Z of the observable directions span{Cᵀ, AᵀCᵀ, ...} (the
     controllable subspace of the dual pair) with re-orthogonalisation at each step, and
-    returns its orthogonal complement.
+    returns its orthogonal complement. Ranks are judged against the pair's own scale
+    max(‖A‖, ‖C‖, 1): a C block that is round-off next to A (as A211ᵇ is when the plant's
+    zeros make it vanish) has rank 0, not full rank relative to its own tiny largest value.
     """
     n = A.shape[0]
     if C.shape[0] == 0:
         return np.eye(n)
     scale = max(np.linalg.norm(A, 2), np.linalg.norm(C, 2), 1.0)
-    Z = sla.orth(C.T, rcond=rtol)
-    while Z.shape[1] < n:
-        grown = np.hstack([Z, A.T @ Z / scale])
-        Znew = sla.orth(grown, rcond=rtol)
+    tol = rtol * scale
+    Z = _orth(C.T, tol)
+    while 0 < Z.shape[1] < n:
+        Znew = _orth(np.hstack([Z, A.T @ Z]), tol)
         if Znew.shape[1] == Z.shape[1]:
             break
         Z = Znew

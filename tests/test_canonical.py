@@ -62,3 +62,18 @@ def test_square_plant_working_triple_is_empty():
 def test_rank_deficient_CB_is_refused():
     with pytest.raises(StructureError, match=r"rank\(CB\)=0 < m=1.*observer"):
         canonical_form(np.array([[0.0, 1.0], [0.0, 0.0]]), np.array([[0.0], [1.0]]), np.array([[1.0, 0.0]]))
+
+
+def test_round_off_output_block_counts_as_zero():
+    """Regression (found on the ah1s hover triple): an A211 block of pure round-off next to an O(1)
+    A11 must not count as full rank; all n - p states of (A11, A211) are then unobservable, r = n - p."""
+    rng = np.random.default_rng(5)
+    n, m, p = 5, 2, 3
+    A = rng.normal(size=(n, n))
+    A[: n - p, : n - p] = np.diag([-1.0, -2.0])
+    A[n - p: n - m, : n - p] = 1e-17 * rng.normal(size=(p - m, n - p))
+    B = np.vstack([np.zeros((n - m, m)), np.eye(m)])
+    C = np.hstack([np.zeros((p, n - p)), np.eye(p)])
+    cf = canonical_form(A, B, C)
+    assert cf.r == n - p
+    np.testing.assert_allclose(np.sort(cf.invariant_zeros.real), [-2.0, -1.0], atol=1e-9)
