@@ -311,7 +311,7 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
         R = np.zeros((n_steps + 1, len(model.tracked)))
         for c in cfg.commands:
             R[:, model.tracked.index(c.output)] += [c.value(tk) for tk in times]
-        X_m = np.zeros((n_steps + 1, triple.n))
+        X_m = np.zeros((n_steps + 1, model.A_m.shape[0]))  # the model may have more states than the plant
         GR = R @ Gamma.T
         for k in range(n_steps):
             X_m[k + 1] = Phi @ X_m[k] + GR[k]
