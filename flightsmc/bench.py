@@ -1,8 +1,10 @@
 """Benchmarks (``flightsmc bench``): measured here, reported as medians, never asserted in tests.
 
-``flightsmc bench`` flies the f16 longitudinal scenario with its SMC and recording on and reports its
-JSBSim step rate as a ratio to the bare JSBSim step rate of the same model, measured alternately in
-the same process. ``flightsmc bench --design`` times the static design of a 12-state, 4-input,
+``flightsmc bench`` flies the f16 longitudinal scenario with its SMC and in-memory recording on
+and reports its JSBSim step rate as a ratio to bare JSBSim flying the same flight (the run's
+commands replayed open loop into the same model), paired run by run in the same process; the
+``.rrd`` write is timed apart (``recording_write_s``) and folded in as ``with_recording_ratio``.
+``flightsmc bench --design`` times the static design of a 12-state, 4-input,
 6-output triple with three stable invariant zeros (so that Kimura–Davison holds on its working
 triple).
 """
@@ -14,6 +16,7 @@ import json
 import platform
 import statistics
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -84,8 +87,8 @@ def bench_closed_loop(*, duration_s: float = 30.0, repeats: int = 3, controller:
     from .record import write_recording
     from .scenario import design_for
 
-    if controller != "python":
-        raise SimulationError(f"--controller {controller!r} is not available in this version (only 'python')")
+    if controller not in ("python", "jsbsim-xml"):
+        raise SimulationError(f"--controller must be 'python' or 'jsbsim-xml', got {controller!r}")
     path = Path(__file__).resolve().parents[1] / "scenarios" / "f16_longitudinal.py"
     spec_mod = importlib.util.spec_from_file_location("f16_longitudinal", path)
     if spec_mod is None or spec_mod.loader is None or not path.exists():
@@ -97,35 +100,158 @@ def bench_closed_loop(*, duration_s: float = 30.0, repeats: int = 3, controller:
     design = design_for(linearise(tp, spec.channel), method=spec.method, options=spec.design_options)
     cfg = FlightConfig(duration_s=duration_s, controller_hz=spec.controller_hz, commands=spec.commands,
                        tracked=spec.tracked, turbulence=spec.turbulence)
+    if controller == "jsbsim-xml":
+        return _bench_jsbsim_xml(spec, tp, design, cfg, repeats=repeats)
     steps = int(round(duration_s / tp.dt_s))
-    closed, bare = [], []
+    turb = spec.turbulence.properties() if spec.turbulence else {}
+    closed, bare, writes, paired = [], [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         fly(design, tp, FlightConfig(duration_s=1.0, commands=spec.commands, tracked=spec.tracked))  # warm-up
         for _ in range(repeats):
             session = trimmed_session(tp)
             t0 = time.perf_counter()
             run = fly(design, tp, cfg, session=session)
+            t1 = time.perf_counter()
             write_recording(Path(tmp) / "bench.rrd", run.record("bench"))
-            closed.append(steps / (time.perf_counter() - t0))
-            session = trimmed_session(tp)
-            for prop, value in (spec.turbulence.properties() if spec.turbulence else {}).items():
-                session.fdm[prop] = value
-            run_fdm = session.fdm.run
-            t0 = time.perf_counter()
-            for _ in range(steps):
-                run_fdm()
-            bare.append(steps / (time.perf_counter() - t0))
-    c, b = statistics.median(closed), statistics.median(bare)
+            writes.append(time.perf_counter() - t1)
+            closed.append(steps / (t1 - t0))
+            frames = int(round(1.0 / (run.metrics["controller_hz"] * tp.dt_s)))
+            bare.append(_replay_rate(tp, turb, run, frames))
+            paired.append(closed[-1] / bare[-1])
+    c, b, w = statistics.median(closed), statistics.median(bare), statistics.median(writes)
     return {
-        "benchmark": f"f16 longitudinal closed loop ({design.method} SMC, recording on), {duration_s:g} s x {repeats}",
+        "benchmark": f"f16 longitudinal closed loop ({design.method} SMC in Python, every signal recorded) against "
+                     f"the same flight replayed open loop, {duration_s:g} s x {repeats}",
         "controller": controller,
         "jsbsim_dt_s": tp.dt_s,
         "controller_hz": run.metrics["controller_hz"],
         "closed_loop_steps_per_s": c,
         "bare_steps_per_s": b,
-        "ratio": c / b,
+        "ratio": statistics.median(paired),
+        "ratio_of_medians": c / b,
+        "ratios": paired,
+        "recording_write_s": w,
+        "with_recording_ratio": steps / (steps / c + w) / b,
         "machine": f"{platform.machine()} python {platform.python_version()}",
     }
+
+
+def _bench_jsbsim_xml(spec: Any, tp: Any, design: Any, cfg: Any, *, repeats: int) -> dict[str, Any]:
+    """The ``jsbsim-xml`` branch of :func:`bench_closed_loop`: the law exported as a JSBSim system.
+
+    ``closed_loop_steps_per_s`` is the JSBSim frame rate of the flight loop with the system
+    switched in and the runner sampling every signal of the record each controller period
+    (:func:`~flightsmc.flight.jsbsim_runner.fly_jsbsim_xml`). Loading the model copy, assembling
+    the run and writing the .rrd are timed apart (``assemble_s``, ``recording_write_s``) and also
+    reported folded in (``with_recording_ratio``).
+
+    ``bare_steps_per_s`` is bare JSBSim flying *the same flight*: the closed-loop run's commands
+    replayed open loop into an unmodified model (two property writes per period, the same
+    trajectory, no controller). A JSBSim frame of the manoeuvring F-16 costs up to twice a frame
+    at steady trim on this model, so a bare run held at trim (``trim_bare_steps_per_s``,
+    ``ratio_vs_trim_bare``) measures the manoeuvre as much as the controller. ``ratio`` is the
+    median over the repeats of each run's closed-loop rate over its own replay's rate (paired:
+    a shared, noisy machine disturbs it less than a ratio of medians, ``ratio_of_medians``).
+    """
+    import tempfile
+    from pathlib import Path
+
+    from .flight.jsbsim_export import system_xml
+    from .flight.jsbsim_runner import channel_of, fly_jsbsim_xml, xml_session
+    from .record import write_recording
+
+    ac = load_aircraft_for(tp)
+    system = system_xml(design, ac, channel_of(design, ac), controller_hz=cfg.controller_hz, dt_s=tp.dt_s,
+                        u0=[tp.inputs[n] for n in design.triple.inputs],
+                        y0=[tp.outputs[n] for n in design.triple.outputs], ideal_model=None)
+    closed, bare, trim_bare, assemble, writes, paired = [], [], [], [], [], []
+    turb = spec.turbulence.properties() if cfg.turbulence is not None else {}
+    with tempfile.TemporaryDirectory() as tmp:
+        fly_jsbsim_xml(design, tp, replace(cfg, duration_s=1.0), system=system)  # warm-up
+        for _ in range(repeats):
+            session = xml_session(tp, system)
+            t0 = time.perf_counter()
+            run = fly_jsbsim_xml(design, tp, cfg, session=session, system=system)
+            t1 = time.perf_counter()
+            write_recording(Path(tmp) / "bench.rrd", run.record("bench"))
+            t2 = time.perf_counter()
+            frames = run.metrics["jsbsim_frames"]
+            closed.append(frames / run.metrics["loop_wall_s"])
+            assemble.append(t1 - t0 - run.metrics["loop_wall_s"])
+            writes.append(t2 - t1)
+            bare.append(_replay_rate(tp, turb, run, system.frames))
+            trim_bare.append(_bare_rate(tp, turb, frames))
+            paired.append(closed[-1] / bare[-1])
+    c, b, tb = statistics.median(closed), statistics.median(bare), statistics.median(trim_bare)
+    w, a = statistics.median(writes), statistics.median(assemble)
+    with_rec = frames / (frames / c + a + w)
+    return {
+        "benchmark": f"f16 longitudinal closed loop ({design.method} SMC as a JSBSim system, every signal sampled "
+                     f"each period) against the same flight replayed open loop, {cfg.duration_s:g} s x {repeats}",
+        "controller": "jsbsim-xml",
+        "jsbsim_dt_s": tp.dt_s,
+        "controller_hz": 1.0 / system.period_s,
+        "end_reason": run.end_reason,
+        "closed_loop_steps_per_s": c,
+        "bare_steps_per_s": b,
+        "ratio": statistics.median(paired),
+        "ratio_of_medians": c / b,
+        "ratios": paired,
+        "trim_bare_steps_per_s": tb,
+        "ratio_vs_trim_bare": c / tb,
+        "assemble_s": a,
+        "recording_write_s": w,
+        "with_recording_ratio": with_rec / b,
+        "machine": f"{platform.machine()} python {platform.python_version()}",
+    }
+
+
+def _replay_rate(tp: Any, properties: dict[str, float], run: Any, frames: int) -> float:
+    """Frames per second of bare JSBSim replaying ``run``'s commands open loop (same flight)."""
+    from .flight.aircraft import load_aircraft
+    from .flight.fdm import trimmed_session
+
+    ac = load_aircraft(tp.aircraft)
+    session = trimmed_session(tp, aircraft=ac)
+    for prop, value in properties.items():
+        session.fdm[prop] = value
+    u0 = [tp.inputs[n] for n in run.inputs]
+    setters = [session.node(p).set_double_value for n in run.inputs for p in ac.inputs[n].properties]
+    owner = [i for i, n in enumerate(run.inputs) for _ in ac.inputs[n].properties]
+    U = [[row[i] + u0[i] for i in owner] for row in run.u.tolist()]
+    run_fdm = session.fdm.run
+    t0 = time.perf_counter()
+    for row in U[:-1]:
+        for set_value, value in zip(setters, row, strict=True):
+            set_value(value)
+        for _ in range(frames):
+            run_fdm()
+    for set_value, value in zip(setters, U[-1], strict=True):
+        set_value(value)
+    run_fdm()
+    n = (len(U) - 1) * frames + 1
+    return n / (time.perf_counter() - t0)
+
+
+def _bare_rate(tp: Any, properties: dict[str, float], frames: int) -> float:
+    """Bare JSBSim frames per second of a fresh session at ``tp``."""
+    from .flight.fdm import trimmed_session
+
+    session = trimmed_session(tp)
+    for prop, value in properties.items():
+        session.fdm[prop] = value
+    run_fdm = session.fdm.run
+    t0 = time.perf_counter()
+    for _ in range(frames):
+        run_fdm()
+    return frames / (time.perf_counter() - t0)
+
+
+def load_aircraft_for(tp: Any) -> Any:
+    """The catalogue aircraft of a trim point."""
+    from .flight.aircraft import load_aircraft
+
+    return load_aircraft(tp.aircraft)
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:

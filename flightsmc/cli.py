@@ -21,6 +21,7 @@ _COMMAND_MODULES = (
     "flightsmc.flight.commands",
     "flightsmc.commands",
     "flightsmc.bench",
+    "flightsmc.flight.jsbsim_export",
 )
 
 

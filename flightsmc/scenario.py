@@ -136,8 +136,12 @@ def run_summary_row(run: FlightRun, rrd: Path) -> dict[str, Any]:
 
 
 def run_scenario(spec: ScenarioSpec, *, out: Path, duration_s: float | None = None, seed: int = 0,
-                 flight_points: Sequence[str] | None = None, quiet: bool = False) -> dict[str, Any]:
+                 flight_points: Sequence[str] | None = None, quiet: bool = False,
+                 controller: str = "python") -> dict[str, Any]:
     """Design and fly a scenario; write recordings, metrics and the summary into ``out``.
+
+    ``controller="jsbsim-xml"`` flies the design exported as a JSBSim system
+    (:func:`~flightsmc.flight.jsbsim_runner.fly_jsbsim_xml`) instead of the Python law.
 
     Returns
     -------
@@ -149,6 +153,12 @@ def run_scenario(spec: ScenarioSpec, *, out: Path, duration_s: float | None = No
     from .flight.trim import trim
 
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
+    if controller == "python":
+        flyer = fly
+    elif controller == "jsbsim-xml":
+        from .flight.jsbsim_runner import fly_jsbsim_xml as flyer
+    else:
+        raise SimulationError(f"controller must be 'python' or 'jsbsim-xml', got {controller!r}")
     out = prepare_output_dir(out)
     ac = load_aircraft(spec.aircraft)
     ac.channel(spec.channel)
@@ -175,7 +185,7 @@ def run_scenario(spec: ScenarioSpec, *, out: Path, duration_s: float | None = No
         cfg = FlightConfig(duration_s=duration, controller_hz=spec.controller_hz, commands=spec.commands,
                            tracked=spec.tracked, turbulence=turb)
         t1 = time.perf_counter()
-        run = fly(design, tp, cfg, aircraft=ac)
+        run = flyer(design, tp, cfg, aircraft=ac)
         wall = time.perf_counter() - t1
         stem = _safe(tp.flight_point.label)
         rrd = write_recording(out / f"{stem}.rrd", run.record(f"{spec.name} at {tp.flight_point.label}"),
@@ -219,10 +229,13 @@ def scenario_main(spec: ScenarioSpec, doc: str, argv: Sequence[str] | None = Non
     parser.add_argument("--seed", type=int, default=0, help="turbulence seed of the first run")
     parser.add_argument("--points", help="flight points to fly, ';'-separated (default: the scenario's)")
     parser.add_argument("--spawn", action="store_true", help="open the first recording in the Rerun viewer")
+    parser.add_argument("--controller", choices=["python", "jsbsim-xml"], default="python",
+                        help="where the law runs: Python, or exported as a JSBSim system (export-jsbsim)")
     args = parser.parse_args(argv)
     try:
         points = [p.strip() for p in args.points.split(";") if p.strip()] if args.points else None
-        summary = run_scenario(spec, out=args.out, duration_s=args.duration, seed=args.seed, flight_points=points)
+        summary = run_scenario(spec, out=args.out, duration_s=args.duration, seed=args.seed, flight_points=points,
+                               controller=args.controller)
     except FlightSmcError as exc:
         print(f"{spec.name}: error: {exc}", file=sys.stderr)
         return 2

@@ -1,0 +1,343 @@
+"""Fly a design with its exported JSBSim system instead of the Python law (``--controller jsbsim-xml``).
+
+:func:`fly_jsbsim_xml` exports the design (:func:`~flightsmc.flight.jsbsim_export.system_xml`)
+about the trim it is flown from, loads it into a copy of the aircraft definition in a temporary
+JSBSim root (:func:`~flightsmc.flight.jsbsim_export.aircraft_root`; the installed files are not
+touched), switches it in and runs JSBSim. The law, the ideal model and the limits all run inside
+JSBSim; Python only writes the pilot's reference when it changes (piecewise-constant commands) and
+samples the signals for the record once per controller period. The result is a
+:class:`~flightsmc.flight.closed_loop.FlightRun` like the Python runner's, with
+``metrics["loop_wall_s"]``, the wall time of the flight loop alone.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+from typing import Any
+
+import jsbsim
+import numpy as np
+
+from ..design import SMCDesign
+from ..errors import AircraftError, SimulationError
+from ..ideal_model import IdealModel, lqr_ideal_model
+from .aircraft import Aircraft, load_aircraft
+from .closed_loop import _FLIGHT_PROPS, _RECORDED, FlightConfig, FlightRun, _assemble, _tracked
+from .fdm import (
+    Session,
+    _check_properties,
+    _control_snapshot,
+    _quiet_jsbsim_logger,
+    _spin_up,
+    captured_output,
+    place_at_trim,
+)
+from .jsbsim_export import ExportedSystem, aircraft_root, system_xml
+from .trim import TrimPoint
+
+__all__ = ["channel_of", "xml_session", "fly_jsbsim_xml"]
+
+
+def channel_of(design: SMCDesign, aircraft: Aircraft) -> str:
+    """The aircraft channel a design was made for (its operating point's, else the first channel
+    with the design's inputs and outputs)."""
+    triple = design.triple
+    name = triple.operating_point.get("channel")
+    if name in aircraft.channels:
+        return name
+    for ch in aircraft.channels.values():
+        if tuple(ch.inputs) == tuple(triple.inputs) and tuple(ch.outputs) == tuple(triple.outputs):
+            return ch.name
+    raise SimulationError(f"no channel of {aircraft.name!r} has the design's inputs {list(triple.inputs)} and "
+                          f"outputs {list(triple.outputs)}")
+
+
+def xml_session(trim_point: TrimPoint, system: ExportedSystem, *, aircraft: str | Aircraft | None = None) -> Session:
+    """A session at ``trim_point`` on a copy of the model that loads ``system`` (switched out).
+
+    The same steps as :func:`~flightsmc.flight.fdm.trimmed_session` (dt before ``load_model``,
+    output and input disabled, catalogue and trim settings, properties checked), on a JSBSim root
+    in a temporary directory kept alive by the session.
+    ``session.load_messages`` holds what JSBSim printed or logged while loading.
+
+    Raises
+    ------
+    AircraftError
+        If JSBSim cannot load the copy.
+    """
+    import threading
+
+    from . import fdm as fdm_module
+
+    ac = load_aircraft(aircraft if aircraft is not None else trim_point.aircraft)
+    fcs_props = ac.fcs_properties(trim_point.fcs)
+    base = set(ac.properties) | set(fcs_props)
+    extra = {k: v for k, v in trim_point.properties.items() if k not in base}
+    root = tempfile.TemporaryDirectory(prefix="flightsmc-jsbsim-xml-")
+    aircraft_root(ac.model, {system.name: system.xml}, root.name)
+    _quiet_jsbsim_logger()
+    logger = fdm_module._LOGGERS.get(threading.get_ident())
+    n_logged = len(logger.lines) if logger is not None else 0
+    err = ""
+    with captured_output() as log:
+        fdm = jsbsim.FGFDMExec(root.name)
+        fdm.set_debug_level(0)
+        fdm.set_output_path(root.name)
+        fdm.set_dt(trim_point.dt_s)
+        try:
+            ok = fdm.load_model(ac.model)
+        except Exception as exc:  # jsbsim raises BaseError / RuntimeError on a bad model
+            ok, err = False, str(exc)
+        if ok:
+            fdm.disable_output()
+            fdm.disable_input()
+    messages = log.text + "".join(logger.lines[n_logged:] if logger is not None else [])
+    if not ok:
+        raise AircraftError(f"JSBSim cannot load {ac.model!r} with system {system.name!r} from {root.name} "
+                            f"({(err or messages).strip()[-300:] or 'no message'})")
+    session = Session(fdm=fdm, aircraft=ac, fcs=trim_point.fcs, dt_s=trim_point.dt_s)
+    session._scratch = root
+    session.load_messages = messages  # type: ignore[attr-defined]
+    _check_properties(session, ac)
+    settings = dict(ac.properties) | fcs_props | extra
+    for name, value in settings.items():
+        if name not in ac.properties and name not in fcs_props and not session.has(name):
+            raise AircraftError(f"JSBSim model {ac.model!r} has no property {name!r} (trim point properties)")
+        fdm[name] = value
+    session.properties = settings
+    session.initial_controls = _control_snapshot(session)
+    if ac.spinup is not None:
+        _spin_up(session)
+    place_at_trim(session, trim_point)
+    return session
+
+
+def _ideal_trajectory(model: IdealModel | None, cfg: FlightConfig, T: float, n_steps: int, n: int, p: int,
+                      m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(R, Y_m, U_ff) at every controller step, computed as the Python runner does."""
+    times = np.arange(n_steps + 1) * T
+    if model is None:
+        return np.zeros((n_steps + 1, 0)), np.zeros((n_steps + 1, p)), np.zeros((n_steps + 1, m))
+    Phi, Gamma = model.discretise(T)
+    R = np.zeros((n_steps + 1, len(model.tracked)))
+    for c in cfg.commands:
+        R[:, model.tracked.index(c.output)] += [c.value(tk) for tk in times]
+    X_m = np.zeros((n_steps + 1, n))
+    GR = R @ Gamma.T
+    for k in range(n_steps):
+        X_m[k + 1] = Phi @ X_m[k] + GR[k]
+    return R, X_m @ model.C.T, X_m @ model.L_x.T + R @ model.L_r.T
+
+
+def _compile(getters: list, setters: list, run: Any, frames: int) -> tuple[Any, Any]:
+    """Straight-line ``sample() -> tuple`` and ``period(values, n_frames) -> tuple`` (writes
+    ``values`` to ``setters``, runs the frames, reads ``getters``) without per-call list building."""
+    ns: dict[str, Any] = {"run": run}
+    ns.update({f"g{i}": g for i, g in enumerate(getters[0])})
+    ns.update({f"h{i}": g for i, g in enumerate(getters[1])})
+    ns.update({f"w{i}": w for i, w in enumerate(setters)})
+    src = ["def sample():", "    return (" + "".join(f"g{i}(), " for i in range(len(getters[0]))) + ")",
+           "def period(values, n_frames):"]
+    if setters:
+        src.append("    " + ", ".join(f"v{i}" for i in range(len(setters))) + ", = values")
+        src += [f"    w{i}(v{i})" for i in range(len(setters))]
+    src += ["    if n_frames == 1:", "        run()", "    else:"] + ["        run()"] * frames
+    src.append("    return (" + "".join(f"h{i}(), " for i in range(len(getters[1]))) + ")")
+    exec("\n".join(src), ns)  # noqa: S102 - source built above from fixed names only
+    return ns["sample"], ns["period"]
+
+
+def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = None, *,
+                   aircraft: str | Aircraft | None = None, ideal_model: IdealModel | None = None,
+                   session: Session | None = None, system: ExportedSystem | None = None,
+                   reference: str = "host") -> FlightRun:
+    """Fly ``design`` from ``trim_point`` with the law running inside JSBSim as an exported system.
+
+    Parameters and result as :func:`~flightsmc.flight.closed_loop.fly`, plus:
+
+    session : Session, optional
+        A session from :func:`xml_session` for ``system`` (built here by default).
+    system : ExportedSystem, optional
+        The exported system (by default exported here about ``trim_point``).
+    reference : {"host", "xml"}
+        Where the ideal model runs. ``"host"`` (default): its trajectory is computed up front, as
+        the Python runner does (it does not see the plant), and written to ``P/target/*`` and
+        ``P/base/*`` once per period (five property writes for the f16 channel, cheaper than
+        the ideal model in XML); ``"xml"``: the exported ideal model runs inside JSBSim and
+        Python writes only the pilot's reference ``P/ref/*`` when it changes.
+
+    Raises
+    ------
+    SimulationError
+        As :func:`fly`; also for sensor noise, bias or actuator lag, which the exported system
+        does not model.
+    """
+    cfg = config or FlightConfig()
+    ac = load_aircraft(aircraft if aircraft is not None else trim_point.aircraft)
+    triple = design.triple
+    for what, pool in (("input", triple.inputs), ("output", triple.outputs)):
+        have = ac.inputs if what == "input" else ac.outputs
+        for name in pool:
+            if name not in have:
+                raise SimulationError(f"design {what} {name!r} is not an {what} of aircraft {ac.name!r} "
+                                      f"(it has {sorted(have)})")
+    if not (cfg.duration_s > 0 and cfg.controller_hz > 0):
+        raise SimulationError("duration_s and controller_hz must be > 0")
+    if reference not in ("host", "xml"):
+        raise SimulationError(f"reference must be 'host' or 'xml', got {reference!r}")
+    for what, mapping in (("sensor_noise", cfg.sensor_noise), ("sensor_bias", cfg.sensor_bias),
+                          ("actuator_tau_s", cfg.actuator_tau_s)):
+        if any(float(v) != 0.0 for v in mapping.values()):
+            raise SimulationError(f"{what} is not modelled by the exported JSBSim system; fly with the Python "
+                                  "controller (--controller python)")
+    dt = trim_point.dt_s
+    u0 = np.array([trim_point.inputs[n] for n in triple.inputs])
+    y0 = np.array([trim_point.outputs[n] for n in triple.outputs])
+    lo = np.array([ac.inputs[n].min for n in triple.inputs])
+    hi = np.array([ac.inputs[n].max for n in triple.inputs])
+    rate = np.array([ac.inputs[n].rate_limit for n in triple.inputs])
+    tracked = _tracked(design, cfg)
+    model = ideal_model
+    if model is None and cfg.commands:
+        model = lqr_ideal_model(triple, tracked, input_scale={n: 0.25 * (ac.inputs[n].max - ac.inputs[n].min)
+                                                              for n in triple.inputs})
+    if model is not None:
+        missing = sorted({c.output for c in cfg.commands} - set(model.tracked))
+        if missing:
+            raise SimulationError(f"commands on {missing} but the ideal model tracks {list(model.tracked)}: "
+                                  "add them to `tracked`")
+    if system is None:
+        system = system_xml(design, ac, channel_of(design, ac), controller_hz=cfg.controller_hz, dt_s=dt,
+                            u0=u0.tolist(), y0=y0.tolist(), ideal_model=model if reference == "xml" else None)
+    if (system.ideal_model is not None) != (reference == "xml" and model is not None):
+        raise SimulationError(f"reference={reference!r} needs a system exported "
+                              f"{'with' if reference == 'xml' else 'without'} an ideal model")
+    frames, T = system.frames, system.period_s
+    if abs(T - max(1, int(round(1.0 / (cfg.controller_hz * dt)))) * dt) > 1e-12:
+        raise SimulationError(f"the system runs every {T:g} s but the configuration asks for "
+                              f"{cfg.controller_hz:g} Hz at dt = {dt:g} s")
+    n_steps = int(round(cfg.duration_s / T))
+    R, Y_m, U_ff = _ideal_trajectory(model, cfg, T, n_steps, triple.n, triple.p, triple.m)
+
+    s = session if session is not None else xml_session(trim_point, system, aircraft=ac)
+    if cfg.initial_offset:
+        state = dict(trim_point.state)
+        for key, value in cfg.initial_offset.items():
+            if key not in state:
+                raise SimulationError(f"initial_offset: {key!r} is not a body state {sorted(state)}")
+            state[key] += float(value)
+        s.write_state(state)
+    if cfg.turbulence is not None:
+        for prop, value in cfg.turbulence.properties().items():
+            s.fdm[prop] = value
+    for prop, value in cfg.properties.items():
+        s.set(prop, value)
+    for prop, value in zip(system.props["u0"] + system.props["y0"], np.concatenate([u0, y0]), strict=True):
+        s.set(prop, value)
+    for prop, value in zip(system.props["base"] + system.props["target"], np.concatenate([u0, y0]), strict=True):
+        s.set(prop, value)
+
+    # What is read each period: outputs and flight data (before the frames), the law's s, u_e and
+    # command (after the law ran in the first frame). Shared properties are read once.
+    out_props = [ac.outputs[n].property for n in triple.outputs]
+    before = list(dict.fromkeys(out_props + [_FLIGHT_PROPS[k] for k in _RECORDED] + [_FLIGHT_PROPS["agl_ft"]]))
+    i_out = [before.index(p) for p in out_props]
+    i_rec = [before.index(_FLIGHT_PROPS[k]) for k in _RECORDED]
+    i_alpha, i_nz, i_agl = (before.index(_FLIGHT_PROPS[k]) for k in ("alpha_deg", "nz_g", "agl_ft"))
+    m = triple.m
+    after = system.props["s"] + system.props["ue"] + system.props["cmd"]
+    if reference == "xml":  # the base the system computed (for the demand and saturation record)
+        after = after + system.props["base"]
+    if reference == "host" and model is not None:
+        written = system.props["target"] + system.props["base"]
+        W = np.hstack([y0 + Y_m, u0 + U_ff]).tolist()
+    elif model is not None:
+        written = system.props["ref"]
+        W = R.tolist()
+    else:
+        written, W = [], [[]] * (n_steps + 1)
+    sample, period = _compile([[s.node(p).get_double_value for p in before],
+                               [s.node(p).get_double_value for p in after]],
+                              [s.node(p).set_double_value for p in written], s.fdm.run, frames)
+    a_lo, a_hi = cfg.alpha_limits_deg
+    nz_lo, nz_hi = cfg.nz_limits
+    gust_at = math.inf if cfg.gust is None else cfg.gust.start_s
+    events: list[tuple[float, str, str]] = [(0.0, "INFO", f"start at {trim_point.flight_point.label}")]
+    end_reason = "completed"
+    rec_b: list[tuple] = []
+    rec_a: list[tuple] = []
+    s.set(system.enable, 1.0)
+    t0 = time.perf_counter()
+    for k in range(n_steps + 1):
+        v = sample()
+        alpha, nz, agl = v[i_alpha], v[i_nz], v[i_agl]
+        if any(v[i] != v[i] for i in i_out):
+            end_reason = "diverged: NaN in the outputs"
+            break
+        if not a_lo <= alpha <= a_hi:
+            end_reason = f"diverged: alpha {alpha:.1f} deg outside {cfg.alpha_limits_deg}"
+            break
+        if not nz_lo <= nz <= nz_hi:
+            end_reason = f"diverged: load factor {nz:.2f} g outside {cfg.nz_limits}"
+            break
+        if agl < cfg.min_agl_ft:
+            end_reason = f"diverged: ground contact (h_agl {agl:.0f} ft)"
+            break
+        if k * T >= gust_at:
+            s.fdm["atmosphere/wind-north-fps"] = cfg.gust.north_fps
+            s.fdm["atmosphere/wind-east-fps"] = cfg.gust.east_fps
+            s.fdm["atmosphere/wind-down-fps"] = cfg.gust.down_fps
+            gust_at = math.inf
+            events.append((k * T, "INFO", "wind gust on"))
+        # The law runs in the first frame of each period; the last period needs only that frame.
+        rec_a.append(period(W[k], 1 if k == n_steps else frames))
+        rec_b.append(v)
+    loop_wall = time.perf_counter() - t0
+    s.set(system.enable, 0.0)
+
+    n_all = len(rec_b)
+    B = np.array(rec_b).reshape(n_all, len(before))
+    out_scale = np.array([ac.outputs[n].scale for n in triple.outputs])
+    DY = out_scale * B[:, i_out] - y0
+    A = np.array(rec_a).reshape(n_all, len(after))
+    S, UE, CMD = A[:, :m], A[:, m:2 * m], A[:, 2 * m:3 * m]
+    DEM = (A[:, 3 * m:] if reference == "xml" else u0 + U_ff[:n_all]) - UE
+    times = np.arange(n_all) * T
+    # Saturation (clipped commands) and the boundary-layer event, as the Python runner reports them.
+    clipped = CMD != DEM
+    sat_steps = int(np.count_nonzero(clipped.any(axis=1)))
+    sat_intervals = []
+    for i, name in enumerate(triple.inputs):
+        on, start = False, 0.0
+        for k in range(n_all):
+            if clipped[k, i] and not on:
+                on, start = True, float(times[k])
+                events.append((start, "WARN", f"{name} saturated (demand {DEM[k, i]:.4g}, limits "
+                                              f"[{lo[i]:g}, {hi[i]:g}], rate {rate[i]:g}/s)"))
+            elif not clipped[k, i] and on:
+                on = False
+                sat_intervals.append((name, start, float(times[k])))
+        if on:
+            sat_intervals.append((name, start, float(times[-1])))
+    delta = float(getattr(design.controller(), "delta", design.gains.get("delta", 0.0)))
+    inside = np.nonzero(np.linalg.norm(S, axis=1) <= delta)[0]
+    if inside.size:
+        events.append((float(times[inside[0]]), "INFO", f"||s|| entered the boundary layer (delta={delta:g})"))
+    t_end = float(times[-1]) if n_all else 0.0
+    events.append((t_end, "INFO" if end_reason == "completed" else "ERROR", f"end of run: {end_reason}"))
+    events.sort(key=lambda e: e[0])
+    every = max(1, cfg.sample_every)
+    idx = np.arange(0, n_all, every)
+    fl = B[idx][:, i_rec]
+    vel = fl[:, -3:]
+    pos = np.vstack([np.zeros((1, 3)), np.cumsum(vel[:-1] * (every * T), axis=0)]) if idx.size else np.zeros((0, 3))
+    buf = {"t": times[idx], "y": DY[idx], "y_m": Y_m[idx], "u": CMD[idx] - u0, "demand": DEM[idx] - u0,
+           "s": S[idx], "flight": fl, "pos": pos}
+    run = _assemble(buf, trim_point, triple, lo - u0, hi - u0, delta, events, end_reason,
+                    sat_steps / max(1, n_all), tuple(sat_intervals), tracked, controller_hz=1.0 / T)
+    run.metrics["controller"] = "jsbsim-xml"
+    run.metrics["loop_wall_s"] = loop_wall
+    run.metrics["jsbsim_frames"] = max(0, n_all - 1) * frames + (1 if end_reason == "completed" else frames)
+    return run

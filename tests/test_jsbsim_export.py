@@ -1,0 +1,180 @@
+"""A design exported as a JSBSim <system> (export-jsbsim) and flown inside JSBSim (--controller jsbsim-xml).
+
+The f16 longitudinal scenario (scenarios/f16_longitudinal.py, channel longitudinal_att, 30 s, no
+turbulence) flown with the exported system must match the Python controller's run: every recorded
+output within 1 % of its range (issue: export as a JSBSim system). Measured on this machine: about
+1e-11 % for the static design, 1e-7 % for the order-1 compensator (round-off only: the system
+samples the measurements at the end of the previous frame, as the Python runner does).
+"""
+
+import argparse
+import json
+import re
+import sys
+import xml.etree.ElementTree as ET
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flightsmc.design import SMCDesign, load_design
+from flightsmc.errors import DesignError, SimulationError
+from flightsmc.flight import jsbsim_export
+from flightsmc.flight.closed_loop import FlightConfig, fly
+from flightsmc.flight.jsbsim_export import export_system, system_xml
+from flightsmc.flight.jsbsim_runner import fly_jsbsim_xml, xml_session
+from flightsmc.flight.linearise import linearise
+from flightsmc.flight.trim import trim
+from flightsmc.scenario import design_for, run_scenario
+
+pytestmark = pytest.mark.jsbsim
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scenarios"))
+
+import f16_longitudinal  # noqa: E402
+
+SPEC = f16_longitudinal.SPEC
+# "warning" or "error" as a word (not inside a property name such as fcs/pitch-trim-error).
+_PROBLEM = re.compile(r"(?<![\w/-])(warning|error)(?![\w/-])", re.IGNORECASE)
+
+
+@pytest.fixture(scope="module")
+def f16():
+    tp = trim(SPEC.aircraft, SPEC.design_point)
+    design = design_for(linearise(tp, SPEC.channel), method=SPEC.method, options=SPEC.design_options)
+    return tp, design
+
+
+@pytest.fixture(scope="module")
+def config():
+    return FlightConfig(duration_s=30.0, controller_hz=SPEC.controller_hz, commands=SPEC.commands,
+                        tracked=SPEC.tracked)
+
+
+def _cli(argv):
+    parser = argparse.ArgumentParser(prog="flightsmc")
+    jsbsim_export.register(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+def _assert_matches(a, b, *, tol_pct=1.0):
+    assert a.end_reason == b.end_reason == "completed"
+    assert a.t.shape == b.t.shape and np.array_equal(a.t, b.t)
+    for series, names in ((("y", a.y, b.y), a.outputs), (("u", a.u, b.u), a.inputs)):
+        _, xa, xb = series
+        for i, name in enumerate(names):
+            span = float(np.ptp(xa[:, i]))
+            assert span > 0, name
+            dev = 100.0 * float(np.max(np.abs(xa[:, i] - xb[:, i]))) / span
+            assert dev < tol_pct, (name, dev)
+
+
+def test_cli_export_is_loaded_by_jsbsim_without_warnings(f16, tmp_path):
+    tp, design = f16
+    path = design.save(tmp_path / "design.json")
+    out = tmp_path / "systems" / "flightsmc_long.xml"
+    assert _cli(["export-jsbsim", str(path), "--aircraft", "f16", "--channel", SPEC.channel, "-o", str(out),
+                 "--controller-hz", "60", "--tracked", "theta,V"]) == 0
+    root = ET.parse(out).getroot()
+    assert root.tag == "system" and root.get("name") == "flightsmc_longitudinal_att"
+    system = system_xml(load_design(path), "f16", SPEC.channel, controller_hz=60.0, tracked=("theta", "V"))
+    assert out.read_text() == system.xml  # the CLI writes exactly this system
+    session = xml_session(tp, system)
+    messages = session.load_messages
+    assert not _PROBLEM.search(messages), messages
+    for prop in [system.enable, *system.props["s"], *system.props["cmd"], *system.props["ref"],
+                 *system.props["target"], *system.props["xm"]]:
+        assert session.has(prop), prop
+    session.set(system.enable, 1.0)
+    for _ in range(12):  # late-bound property names would raise here
+        session.fdm.run()
+    assert session.get(f"{system.prefix}/phase") in (0.0, 1.0) and system.frames == 2
+
+
+def test_malformed_designs_are_refused_before_writing(f16, tmp_path):
+    _, design = f16
+    out = tmp_path / "out.xml"
+    wrong_F = replace(design, matrices=dict(design.matrices) | {"F": np.ones((2, 2))})
+    with pytest.raises(DesignError, match=r"matrices\.F and matrices\.G_l must be 2x3"):
+        export_system(wrong_F, out, "f16", SPEC.channel)
+    assert not out.exists()
+    with pytest.raises(DesignError, match="do not match channel 'lateral'"):
+        export_system(design, out, "f16", "lateral")
+    assert not out.exists()
+    with pytest.raises(DesignError, match="made for aircraft 'f16', not 'c172x'"):
+        export_system(design, out, "c172x", "lateral")
+    assert not out.exists()
+    short_y0 = dict(design.triple.operating_point) | {"y0": [0.0, 1.0]}
+    with pytest.raises(DesignError, match="operating_point.y0 must list 3"):
+        export_system(replace(design, triple=replace(design.triple, operating_point=short_y0)), out, "f16",
+                      SPEC.channel)
+    assert not out.exists()
+    with pytest.raises(DesignError, match="observer designs are not exported"):
+        export_system(replace(design, method="observer"), out, "f16", SPEC.channel)
+    assert not out.exists()
+    # Through the CLI: a design JSON with a wrong-size G_l is refused, nothing written.
+    data = design.to_dict()
+    data["matrices"]["G_l"] = [[1.0, 2.0]]
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(data))
+    with pytest.raises(DesignError):
+        _cli(["export-jsbsim", str(bad), "--aircraft", "f16", "--channel", SPEC.channel, "-o", str(out)])
+    assert not out.exists()
+
+
+def test_static_design_flown_in_jsbsim_matches_python(f16, config):
+    tp, design = f16
+    python = fly(design, tp, config)
+    host = fly_jsbsim_xml(design, tp, config)  # ideal trajectory written by the host each period
+    inside = fly_jsbsim_xml(design, tp, config, reference="xml")  # ideal model inside JSBSim too
+    for run in (host, inside):
+        _assert_matches(python, run)
+        np.testing.assert_allclose(run.s, python.s, atol=1e-9)
+        np.testing.assert_allclose(run.u_demand, python.u_demand, atol=1e-9)
+        assert run.metrics["saturation_fraction"] == pytest.approx(python.metrics["saturation_fraction"])
+        assert run.metrics["controller"] == "jsbsim-xml"
+
+
+def test_enable_off_leaves_inputs_at_trim(f16):
+    tp, design = f16
+    system = system_xml(design, "f16", SPEC.channel, controller_hz=60.0, dt_s=tp.dt_s)
+    session = xml_session(tp, system)
+    session.set(system.props["ref"][0], 0.05)  # a pilot demand, but the system is switched out
+    for _ in range(120):
+        session.fdm.run()
+    for name in design.triple.inputs:
+        assert session.get_input(name) == tp.inputs[name], name
+    for prop in system.props["cmd"] + system.props["xm"]:
+        assert session.get(prop) == 0.0, prop
+    session.set(system.enable, 1.0)
+    for _ in range(120):
+        session.fdm.run()
+    assert session.get_input("elevator") != tp.inputs["elevator"]  # switched in, it acts
+
+
+def test_compensator_design_flown_in_jsbsim_matches_python(f16, config):
+    from flightsmc.smc.compensator import CompensatorOptions, design_compensator
+
+    tp, static = f16
+    design = design_compensator(static.triple, CompensatorOptions(order=1))
+    assert design.method == "compensator" and np.shape(design.matrices["H"]) == (1, 1)
+    design = SMCDesign.from_dict(json.loads(json.dumps(design.to_dict())))  # through the JSON format
+    _assert_matches(fly(design, tp, config), fly_jsbsim_xml(design, tp, config))
+
+
+def test_scenario_runs_with_the_jsbsim_controller(tmp_path):
+    summary = run_scenario(replace(SPEC, turbulence=None), out=tmp_path, duration_s=5.0,
+                           flight_points=[SPEC.design_point], quiet=True, controller="jsbsim-xml")
+    row = summary["runs"][0]
+    assert row["stable"] and row["boundary_layer_reached"] and Path(row["rrd"]).exists()
+    metrics = json.loads(next(tmp_path.glob("*.metrics.json")).read_text())
+    assert metrics["controller"] == "jsbsim-xml"
+    with pytest.raises(SimulationError, match="controller must be"):
+        run_scenario(SPEC, out=tmp_path, controller="matlab")
+
+
+def test_runner_refuses_what_the_system_does_not_model(f16):
+    tp, design = f16
+    with pytest.raises(SimulationError, match="sensor_noise is not modelled"):
+        fly_jsbsim_xml(design, tp, FlightConfig(duration_s=1.0, sensor_noise={"q": 1e-3}))

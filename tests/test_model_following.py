@@ -1,0 +1,127 @@
+"""Model-following SMC with a loop-shaping ideal model (thesis Ch. 7) on the JSBSim ah1s."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flightsmc.design import SMCDesign
+from flightsmc.errors import DesignError
+from flightsmc.smc.model_following import (
+    ModelFollowingOptions,
+    decoupling_figures,
+    design_model_following,
+    ideal_model_of,
+    input_transformation,
+)
+
+_SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "ah1s_model_following.py"
+
+
+def _scenario():
+    spec = importlib.util.spec_from_file_location("ah1s_model_following", _SCENARIO)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_input_transformation_compresses_a_rank_deficient_CsBs():
+    # C_s B_s of rank 1 with m = 2: T_s orthogonal, C_s B_s T_s = [C_s B_st, 0] (eq. 7.19).
+    C = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    B = np.array([[1.0, 2.0], [1.0, 2.0], [0.0, 1.0]])
+    T_s, r = input_transformation(C, B)
+    assert r == 1
+    assert np.allclose(T_s.T @ T_s, np.eye(2))
+    assert np.allclose((C @ B @ T_s)[:, 1:], 0.0, atol=1e-12)
+    T_s, r = input_transformation(np.eye(2), np.eye(2))
+    assert r == 2 and np.array_equal(T_s, np.eye(2))
+
+
+def test_decoupling_figures():
+    t = np.linspace(0, 10, 101)
+    y = np.zeros((101, 2))
+    y[:, 0] = 2.0 * (t >= 1)
+    y[:, 1] = 0.1 * np.sin(t)
+    fig = decoupling_figures(t, y, y, ("a", "b"), "a", {"a": 2.0, "b": 1.0})
+    assert fig["steady_state_error_fraction"] == pytest.approx(0.0)
+    assert fig["cross_coupling_fraction"] == pytest.approx(0.1, rel=1e-2)
+
+
+@pytest.fixture(scope="module")
+def hover():
+    from flightsmc.flight.linearise import linearise
+    from flightsmc.flight.trim import trim
+
+    tp = trim("ah1s", "vt_fps=0,alt_ft=500")
+    triple = linearise(tp, "full")
+    des = design_model_following(triple, _scenario().OPTIONS)
+    return triple, des, tp
+
+
+@pytest.mark.jsbsim
+def test_hover_design_structure(hover):
+    triple, des, _ = hover
+    # Thesis §7.4: the W1 corners are invariant zeros of the shaped plant, hence sliding poles.
+    for a in (5.0, 4.95, 4.88, 4.98):
+        assert np.min(np.abs(des.sliding_poles - (-a))) < 1e-6
+    # The hover u-zero (+0.008 rad/s) is reported, not hidden.
+    assert any(z[0] > 0 for z in des.info["slow_unstable_zeros"])
+    assert "right half plane" in des.info["warnings"][0]
+    assert 1.0 <= des.gains["gamma_min"] < 4.0
+    # The ideal model in plant-input coordinates: A_m = A_aug + B_aug L_x (IdealModel's contract).
+    im = ideal_model_of(des)
+    assert np.allclose(des.triple.A + des.triple.B @ im.L_x, im.A_m, atol=1e-9)
+    assert im.A_m.shape[0] == des.triple.n == triple.n + triple.m
+    # Unit gain of the prefilter on the four controlled outputs (slow modes frozen).
+    assert im.tracked == ("hdot", "theta", "phi", "psidot")
+
+
+@pytest.mark.jsbsim
+def test_design_json_round_trip(hover):
+    _, des, _ = hover
+    back = SMCDesign.from_dict(json.loads(json.dumps(des.to_dict())))
+    assert back.method == "model_following"
+    law0, law1 = des.controller(), back.controller()
+    assert law1.n_xc == 4
+    rng = np.random.default_rng(0)
+    y, xc = 0.01 * rng.standard_normal(6), 0.01 * rng.standard_normal(4)
+    assert np.allclose(law0.u(y, xc), law1.u(y, xc))
+    assert np.allclose(ideal_model_of(back).L_r, ideal_model_of(des).L_r)
+
+
+@pytest.mark.jsbsim
+def test_bad_weights_are_refused(hover):
+    triple, _, _ = hover
+    with pytest.raises(DesignError, match=r"W2: expected 6 values"):
+        design_model_following(triple, ModelFollowingOptions(w2=(1, 1, 1, 1)))
+    with pytest.raises(DesignError, match=r"repeated"):
+        design_model_following(triple, ModelFollowingOptions(a=(5.0, 5.0, 4.88, 4.98)))
+
+
+@pytest.mark.jsbsim
+@pytest.mark.parametrize("demand", ["hdot", "phi", "psidot"])
+def test_hover_step_tracked_and_decoupled(hover, demand):
+    _, des, tp = hover
+    sc = _scenario()
+    run = sc.fly_demand(des, tp, demand, duration_s=12.0)
+    row = sc.run_row(run, demand, Path("unused.rrd"))
+    assert row["stable"], row["end_reason"]
+    assert row["steady_state_error_fraction"] < 0.05
+    assert row["cross_coupling_fraction"] < 0.20
+    assert not row["position_limit_hit"]
+
+
+@pytest.mark.jsbsim
+def test_hover_pitch_follows_the_model_which_the_u_zero_limits(hover):
+    # Pitch attitude at hover: the plant follows the ideal model closely, but the ideal model itself
+    # cannot hold a pitch step (right-half-plane u-zero at +0.008 rad/s, an interpolation limit of
+    # any stable LTI loop): documented limitation, asserted as such.
+    _, des, tp = hover
+    sc = _scenario()
+    run = sc.fly_demand(des, tp, "theta", duration_s=12.0)
+    row = sc.run_row(run, "theta", Path("unused.rrd"))
+    assert row["stable"] and not row["position_limit_hit"]
+    assert row["following_error_fraction"] < 0.05
+    assert row["model_steady_state_error_fraction"] > 0.05
