@@ -13,7 +13,7 @@ range, or ground contact; it never raises from inside the loop.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -29,7 +29,8 @@ from .aircraft import Aircraft, load_aircraft
 from .fdm import Session, trimmed_session
 from .trim import TrimPoint
 
-__all__ = ["Command", "Turbulence", "Gust", "FlightConfig", "FlightRun", "fly", "euler_to_quaternion"]
+__all__ = ["Command", "Turbulence", "Gust", "FlightConfig", "FlightRun", "FlightSetup", "fly", "prepare_flight",
+           "apply_flight_settings", "ideal_trajectory", "euler_to_quaternion"]
 
 _TURB_TYPES = {"culp": 2, "dryden": 3, "tustin": 4}
 
@@ -247,6 +248,128 @@ def _tracked(design: SMCDesign, config: FlightConfig) -> tuple[str, ...]:
     return tuple(commanded)
 
 
+@dataclass(frozen=True)
+class FlightSetup:
+    """What a flight needs before its first frame (shared by the Python and JSBSim-XML runners).
+
+    Attributes
+    ----------
+    u0, y0 : ndarray
+        Inputs and outputs at the flown trim, in the design's signal order.
+    lo, hi, rate : ndarray
+        Input limits and rate limits (per second).
+    tracked : tuple of str
+        Outputs the reference commands.
+    model : IdealModel or None
+    frames : int
+        JSBSim frames per controller period T [s].
+    T : float
+    n_steps : int
+        Controller periods flown.
+    R, Y_m, U_ff : ndarray
+        Reference, ideal-model output and feedforward at every controller step.
+    """
+
+    u0: np.ndarray
+    y0: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    rate: np.ndarray
+    tracked: tuple[str, ...]
+    model: IdealModel | None
+    frames: int
+    T: float
+    n_steps: int
+    R: np.ndarray
+    Y_m: np.ndarray
+    U_ff: np.ndarray
+
+
+def ideal_trajectory(model: IdealModel | None, commands: Sequence[Command], T: float, n_steps: int, p: int,
+                     m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(R, Y_m, U_ff) at every controller step: the ideal model (eq. 7.2) does not see the plant, so
+    its whole trajectory under the commands is computed up front (exact ZOH steps)."""
+    if model is None:
+        return np.zeros((n_steps + 1, 0)), np.zeros((n_steps + 1, p)), np.zeros((n_steps + 1, m))
+    times = np.arange(n_steps + 1) * T
+    Phi, Gamma = model.discretise(T)
+    R = np.zeros((n_steps + 1, len(model.tracked)))
+    for c in commands:
+        R[:, model.tracked.index(c.output)] += [c.value(tk) for tk in times]
+    X_m = np.zeros((n_steps + 1, model.A_m.shape[0]))  # the model may have more states than the plant
+    GR = R @ Gamma.T
+    for k in range(n_steps):
+        X_m[k + 1] = Phi @ X_m[k] + GR[k]
+    return R, X_m @ model.C.T, X_m @ model.L_x.T + R @ model.L_r.T
+
+
+def prepare_flight(design: SMCDesign, trim_point: TrimPoint, cfg: FlightConfig, ac: Aircraft,
+                   ideal_model: IdealModel | None) -> FlightSetup:
+    """Check a design against the aircraft and the configuration, and set up the flight.
+
+    Raises
+    ------
+    SimulationError
+        If the design's signals are not the aircraft's, the configuration is invalid, or a
+        command's output is not tracked by the ideal model.
+    """
+    triple = design.triple
+    for what, pool, have in (("input", triple.inputs, ac.inputs), ("output", triple.outputs, ac.outputs)):
+        for name in pool:
+            if name not in have:
+                raise SimulationError(f"design {what} {name!r} is not an {what} of aircraft {ac.name!r} "
+                                      f"(it has {sorted(have)})")
+    if not (cfg.duration_s > 0 and cfg.controller_hz > 0):
+        raise SimulationError("duration_s and controller_hz must be > 0")
+    frames = max(1, int(round(1.0 / (cfg.controller_hz * trim_point.dt_s))))
+    T = frames * trim_point.dt_s
+    tracked = _tracked(design, cfg)
+    model = ideal_model
+    if model is None and cfg.commands:
+        model = lqr_ideal_model(triple, tracked, input_scale={n: 0.25 * (ac.inputs[n].max - ac.inputs[n].min)
+                                                              for n in triple.inputs})
+    if model is not None:
+        missing = sorted({c.output for c in cfg.commands} - set(model.tracked))
+        if missing:
+            raise SimulationError(f"commands on {missing} but the ideal model tracks {list(model.tracked)}: "
+                                  "add them to `tracked`")
+    n_steps = int(round(cfg.duration_s / T))
+    R, Y_m, U_ff = ideal_trajectory(model, cfg.commands, T, n_steps, triple.p, triple.m)
+    return FlightSetup(
+        u0=np.array([trim_point.inputs[n] for n in triple.inputs]),
+        y0=np.array([trim_point.outputs[n] for n in triple.outputs]),
+        lo=np.array([ac.inputs[n].min for n in triple.inputs]),
+        hi=np.array([ac.inputs[n].max for n in triple.inputs]),
+        rate=np.array([ac.inputs[n].rate_limit for n in triple.inputs]),
+        tracked=tracked, model=model, frames=frames, T=T, n_steps=n_steps, R=R, Y_m=Y_m, U_ff=U_ff,
+    )
+
+
+def apply_flight_settings(session: Session, trim_point: TrimPoint, cfg: FlightConfig) -> None:
+    """The initial offset, turbulence and property overrides of ``cfg``, written into a session at
+    ``trim_point`` before the first frame.
+
+    Raises
+    ------
+    SimulationError
+        On an offset that is not a body state.
+    AircraftError
+        On a property the model does not have.
+    """
+    if cfg.initial_offset:
+        state = dict(trim_point.state)
+        for key, value in cfg.initial_offset.items():
+            if key not in state:
+                raise SimulationError(f"initial_offset: {key!r} is not a body state {sorted(state)}")
+            state[key] += float(value)
+        session.write_state(state)
+    if cfg.turbulence is not None:
+        for prop, value in cfg.turbulence.properties().items():
+            session.fdm[prop] = value
+    for prop, value in cfg.properties.items():
+        session.set(prop, value)
+
+
 def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = None, *,
         aircraft: str | Aircraft | None = None, ideal_model: IdealModel | None = None,
         session: Session | None = None) -> FlightRun:
@@ -275,67 +398,15 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
     cfg = config or FlightConfig()
     ac = load_aircraft(aircraft if aircraft is not None else trim_point.aircraft)
     triple = design.triple
-    for name in triple.inputs:
-        if name not in ac.inputs:
-            raise SimulationError(f"design input {name!r} is not an input of aircraft {ac.name!r} "
-                                  f"(it has {sorted(ac.inputs)})")
-    for name in triple.outputs:
-        if name not in ac.outputs:
-            raise SimulationError(f"design output {name!r} is not an output of aircraft {ac.name!r} "
-                                  f"(it has {sorted(ac.outputs)})")
-    if not (cfg.duration_s > 0 and cfg.controller_hz > 0):
-        raise SimulationError("duration_s and controller_hz must be > 0")
-    dt = trim_point.dt_s
-    frames = max(1, int(round(1.0 / (cfg.controller_hz * dt))))
-    T = frames * dt
-    u0 = np.array([trim_point.inputs[n] for n in triple.inputs])
-    y0 = np.array([trim_point.outputs[n] for n in triple.outputs])
-    lo = np.array([ac.inputs[n].min for n in triple.inputs])
-    hi = np.array([ac.inputs[n].max for n in triple.inputs])
-    rate = np.array([ac.inputs[n].rate_limit for n in triple.inputs])
-    tracked = _tracked(design, cfg)
-    model = ideal_model
-    if model is None and cfg.commands:
-        model = lqr_ideal_model(triple, tracked, input_scale={n: 0.25 * (ac.inputs[n].max - ac.inputs[n].min)
-                                                              for n in triple.inputs})
-    if model is not None:
-        missing = sorted({c.output for c in cfg.commands} - set(model.tracked))
-        if missing:
-            raise SimulationError(f"commands on {missing} but the ideal model tracks {list(model.tracked)}: "
-                                  "add them to `tracked`")
-    n_steps = int(round(cfg.duration_s / T))
-    times = np.arange(n_steps + 1) * T
-    # The ideal model does not see the plant: its whole trajectory is computed up front.
-    if model is not None:
-        Phi, Gamma = model.discretise(T)
-        R = np.zeros((n_steps + 1, len(model.tracked)))
-        for c in cfg.commands:
-            R[:, model.tracked.index(c.output)] += [c.value(tk) for tk in times]
-        X_m = np.zeros((n_steps + 1, model.A_m.shape[0]))  # the model may have more states than the plant
-        GR = R @ Gamma.T
-        for k in range(n_steps):
-            X_m[k + 1] = Phi @ X_m[k] + GR[k]
-        Y_m = X_m @ model.C.T
-        U_ff = X_m @ model.L_x.T + R @ model.L_r.T
-    else:
-        Y_m = np.zeros((n_steps + 1, triple.p))
-        U_ff = np.zeros((n_steps + 1, triple.m))
+    setup = prepare_flight(design, trim_point, cfg, ac, ideal_model)
+    frames, T, n_steps = setup.frames, setup.T, setup.n_steps
+    u0, y0, lo, hi, rate, tracked = setup.u0, setup.y0, setup.lo, setup.hi, setup.rate, setup.tracked
+    Y_m, U_ff = setup.Y_m, setup.U_ff
     law = design.controller()
     ctrl = Controller(law, T)
 
     s = session if session is not None else trimmed_session(trim_point, aircraft=ac)
-    if cfg.initial_offset:
-        state = dict(trim_point.state)
-        for key, value in cfg.initial_offset.items():
-            if key not in state:
-                raise SimulationError(f"initial_offset: {key!r} is not a body state {sorted(state)}")
-            state[key] += float(value)
-        s.write_state(state)
-    if cfg.turbulence is not None:
-        for prop, value in cfg.turbulence.properties().items():
-            s.fdm[prop] = value
-    for prop, value in cfg.properties.items():
-        s.set(prop, value)  # AircraftError if the model has no such property
+    apply_flight_settings(s, trim_point, cfg)
     for what, mapping, pool in (("sensor_noise", cfg.sensor_noise, triple.outputs),
                                 ("sensor_bias", cfg.sensor_bias, triple.outputs),
                                 ("actuator_tau_s", cfg.actuator_tau_s, triple.inputs)):

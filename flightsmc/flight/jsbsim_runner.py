@@ -22,9 +22,17 @@ import numpy as np
 
 from ..design import SMCDesign
 from ..errors import AircraftError, SimulationError
-from ..ideal_model import IdealModel, lqr_ideal_model
+from ..ideal_model import IdealModel
 from .aircraft import Aircraft, load_aircraft
-from .closed_loop import _FLIGHT_PROPS, _RECORDED, FlightConfig, FlightRun, _assemble, _tracked
+from .closed_loop import (
+    _FLIGHT_PROPS,
+    _RECORDED,
+    FlightConfig,
+    FlightRun,
+    _assemble,
+    apply_flight_settings,
+    prepare_flight,
+)
 from .fdm import (
     Session,
     _check_properties,
@@ -114,23 +122,6 @@ def xml_session(trim_point: TrimPoint, system: ExportedSystem, *, aircraft: str 
     return session
 
 
-def _ideal_trajectory(model: IdealModel | None, cfg: FlightConfig, T: float, n_steps: int, n: int, p: int,
-                      m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(R, Y_m, U_ff) at every controller step, computed as the Python runner does."""
-    times = np.arange(n_steps + 1) * T
-    if model is None:
-        return np.zeros((n_steps + 1, 0)), np.zeros((n_steps + 1, p)), np.zeros((n_steps + 1, m))
-    Phi, Gamma = model.discretise(T)
-    R = np.zeros((n_steps + 1, len(model.tracked)))
-    for c in cfg.commands:
-        R[:, model.tracked.index(c.output)] += [c.value(tk) for tk in times]
-    X_m = np.zeros((n_steps + 1, n))
-    GR = R @ Gamma.T
-    for k in range(n_steps):
-        X_m[k + 1] = Phi @ X_m[k] + GR[k]
-    return R, X_m @ model.C.T, X_m @ model.L_x.T + R @ model.L_r.T
-
-
 def _compile(getters: list, setters: list, run: Any, frames: int) -> tuple[Any, Any]:
     """Straight-line ``sample() -> tuple`` and ``period(values, n_frames) -> tuple`` (writes
     ``values`` to ``setters``, runs the frames, reads ``getters``) without per-call list building."""
@@ -177,14 +168,6 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
     cfg = config or FlightConfig()
     ac = load_aircraft(aircraft if aircraft is not None else trim_point.aircraft)
     triple = design.triple
-    for what, pool in (("input", triple.inputs), ("output", triple.outputs)):
-        have = ac.inputs if what == "input" else ac.outputs
-        for name in pool:
-            if name not in have:
-                raise SimulationError(f"design {what} {name!r} is not an {what} of aircraft {ac.name!r} "
-                                      f"(it has {sorted(have)})")
-    if not (cfg.duration_s > 0 and cfg.controller_hz > 0):
-        raise SimulationError("duration_s and controller_hz must be > 0")
     if reference not in ("host", "xml"):
         raise SimulationError(f"reference must be 'host' or 'xml', got {reference!r}")
     for what, mapping in (("sensor_noise", cfg.sensor_noise), ("sensor_bias", cfg.sensor_bias),
@@ -192,22 +175,10 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
         if any(float(v) != 0.0 for v in mapping.values()):
             raise SimulationError(f"{what} is not modelled by the exported JSBSim system; fly with the Python "
                                   "controller (--controller python)")
+    setup = prepare_flight(design, trim_point, cfg, ac, ideal_model)
     dt = trim_point.dt_s
-    u0 = np.array([trim_point.inputs[n] for n in triple.inputs])
-    y0 = np.array([trim_point.outputs[n] for n in triple.outputs])
-    lo = np.array([ac.inputs[n].min for n in triple.inputs])
-    hi = np.array([ac.inputs[n].max for n in triple.inputs])
-    rate = np.array([ac.inputs[n].rate_limit for n in triple.inputs])
-    tracked = _tracked(design, cfg)
-    model = ideal_model
-    if model is None and cfg.commands:
-        model = lqr_ideal_model(triple, tracked, input_scale={n: 0.25 * (ac.inputs[n].max - ac.inputs[n].min)
-                                                              for n in triple.inputs})
-    if model is not None:
-        missing = sorted({c.output for c in cfg.commands} - set(model.tracked))
-        if missing:
-            raise SimulationError(f"commands on {missing} but the ideal model tracks {list(model.tracked)}: "
-                                  "add them to `tracked`")
+    u0, y0, lo, hi, rate, tracked, model = (setup.u0, setup.y0, setup.lo, setup.hi, setup.rate, setup.tracked,
+                                            setup.model)
     if system is None:
         system = system_xml(design, ac, channel_of(design, ac), controller_hz=cfg.controller_hz, dt_s=dt,
                             u0=u0.tolist(), y0=y0.tolist(), ideal_model=model if reference == "xml" else None)
@@ -215,25 +186,13 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
         raise SimulationError(f"reference={reference!r} needs a system exported "
                               f"{'with' if reference == 'xml' else 'without'} an ideal model")
     frames, T = system.frames, system.period_s
-    if abs(T - max(1, int(round(1.0 / (cfg.controller_hz * dt)))) * dt) > 1e-12:
+    if abs(T - setup.T) > 1e-12:
         raise SimulationError(f"the system runs every {T:g} s but the configuration asks for "
                               f"{cfg.controller_hz:g} Hz at dt = {dt:g} s")
-    n_steps = int(round(cfg.duration_s / T))
-    R, Y_m, U_ff = _ideal_trajectory(model, cfg, T, n_steps, triple.n, triple.p, triple.m)
+    n_steps, R, Y_m, U_ff = setup.n_steps, setup.R, setup.Y_m, setup.U_ff
 
     s = session if session is not None else xml_session(trim_point, system, aircraft=ac)
-    if cfg.initial_offset:
-        state = dict(trim_point.state)
-        for key, value in cfg.initial_offset.items():
-            if key not in state:
-                raise SimulationError(f"initial_offset: {key!r} is not a body state {sorted(state)}")
-            state[key] += float(value)
-        s.write_state(state)
-    if cfg.turbulence is not None:
-        for prop, value in cfg.turbulence.properties().items():
-            s.fdm[prop] = value
-    for prop, value in cfg.properties.items():
-        s.set(prop, value)
+    apply_flight_settings(s, trim_point, cfg)
     for prop, value in zip(system.props["u0"] + system.props["y0"], np.concatenate([u0, y0]), strict=True):
         s.set(prop, value)
     for prop, value in zip(system.props["base"] + system.props["target"], np.concatenate([u0, y0]), strict=True):
