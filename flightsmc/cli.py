@@ -22,6 +22,7 @@ _COMMAND_MODULES = (
     "flightsmc.commands",
     "flightsmc.bench",
     "flightsmc.flight.jsbsim_export",
+    "flightsmc.campaign",
 )
 
 

@@ -17,6 +17,7 @@ __all__ = [
     "FlightPointError",
     "TrimError",
     "LinearisationError",
+    "CampaignError",
 ]
 
 
@@ -62,3 +63,7 @@ class TrimError(FlightSmcError):
 
 class LinearisationError(FlightSmcError):
     """A linearisation about a trim point failed or is not consistent under step halving."""
+
+
+class CampaignError(FlightSmcError, ValueError):
+    """A campaign file is malformed, or its output directory holds another campaign's results."""
