@@ -3,9 +3,11 @@
 Aircraft: none (a linear 4-state, 2-input, 3-output thesis example). Flight condition: n/a.
 Purpose: design the Chapter 4 static controller (robust normal-matrix sliding surface, reaching
 gain N), simulate it on the nominal plant and on seeded ±20 % perturbed plants, print a summary
-table, and write a Rerun recording of the nominal run plus a metrics JSON per run.
+table, and write a Rerun recording and a metrics JSON per run plus ``summary.json`` in the scenarios'
+common format (a linear plant has no limits: ``saturation_fraction`` is 0 and ``chattering`` is the
+largest total variation of an input per second).
 
-    python scenarios/thesis_static_linear.py --out out/thesis_static [--duration 10] [--spawn]
+    python scenarios/thesis_static_linear.py --out out/thesis_static [--duration 10] [--seed 0] [--spawn]
 
 View the recording with ``rerun out/thesis_static/nominal.rrd``.
 """
@@ -16,6 +18,8 @@ import argparse
 import json
 import sys
 from pathlib import Path
+
+import numpy as np
 
 from flightsmc.errors import FlightSmcError
 from flightsmc.linear_sim import LinearRun, perturbed_plant, simulate_linear
@@ -43,11 +47,28 @@ def record(run: LinearRun, path: Path, title: str) -> None:
                                     delta=run.delta, events=events, title=title))
 
 
+def summary_row(name: str, run: LinearRun, rrd: Path) -> dict:
+    """A ``summary.json`` row in the scenarios' common format (the plant stands for the flight point)."""
+    m = run.metrics
+    tv = np.sum(np.abs(np.diff(run.u, axis=0)), axis=0) / max(m["duration_s"], 1e-12)
+    return {
+        "flight_point": f"linear {name}",
+        "stable": not m["diverged"],
+        "end_reason": "diverged" if m["diverged"] else "completed",
+        "boundary_layer_reached": m["reach_time_s"] is not None,
+        "tracking_rms": {o: float(np.sqrt(np.mean(run.y[:, i] ** 2))) for i, o in enumerate(run.outputs)},
+        "saturation_fraction": 0.0,
+        "chattering": float(np.max(tv)) if tv.size else 0.0,
+        "rrd": str(rrd),
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=10.0, help="simulated time per run [s]")
     parser.add_argument("--out", type=Path, default=Path("out/thesis_static"), help="output directory")
     parser.add_argument("--perturbed", type=int, default=5, help="number of seeded ±20%% perturbed plants")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the first perturbed plant")
     parser.add_argument("--spawn", action="store_true", help="open the Rerun viewer on the nominal run")
     args = parser.parse_args(argv)
     try:
@@ -64,15 +85,19 @@ def main(argv: list[str] | None = None) -> int:
     print(f"thesis §4.9.2 static design: sliding poles {{{poles}}}, K(W) of the sliding matrix "
           f"{design.robustness['K_W']:.4g} (thesis: 1.9303), nu {design.robustness['nu']:.4g} (thesis: 2.4483)")
     law = design.controller()
+    seeds = range(args.seed, args.seed + args.perturbed)
     plants = [("nominal", triple)] + [(f"perturbed_{k}", perturbed_plant(triple, fraction=0.2, seed=k))
-                                      for k in range(args.perturbed)]
-    rows = []
+                                      for k in seeds]
+    rows, summary_rows = [], []
     for name, plant in plants:
         run = simulate_linear(law, plant, X0, duration=args.duration)
         (args.out / f"{name}.metrics.json").write_text(json.dumps(run.metrics, indent=1) + "\n")
-        if name == "nominal":
-            record(run, args.out / "nominal.rrd", "thesis §4.9.2 static SMC, nominal plant")
+        rrd = args.out / f"{name}.rrd"
+        record(run, rrd, f"thesis §4.9.2 static SMC, {name} plant")
         rows.append((name, run.metrics))
+        summary_rows.append(summary_row(name, run, rrd))
+    summary = {"scenario": "thesis_static_linear", "method": design.method, "seed": args.seed, "runs": summary_rows}
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=1) + "\n")
     print(f"{'plant':<14}{'diverged':>9}{'reach [s]':>11}{'settle [s]':>12}{'|y(T)|/|y0|':>13}{'peak |u|':>10}")
     for name, m in rows:
         reach = "never" if m["reach_time_s"] is None else f"{m['reach_time_s']:.3f}"
