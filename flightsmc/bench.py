@@ -136,12 +136,16 @@ def bench_closed_loop(*, duration_s: float = 30.0, repeats: int = 3, controller:
     }
 
 
-def _bench_jsbsim_xml(spec: Any, tp: Any, design: Any, cfg: Any, *, repeats: int) -> dict[str, Any]:
+def _bench_jsbsim_xml(spec: Any, tp: Any, design: Any, cfg: Any, *, repeats: int,
+                      sample_every: int = 4) -> dict[str, Any]:
     """The ``jsbsim-xml`` branch of :func:`bench_closed_loop`: the law exported as a JSBSim system.
 
     ``closed_loop_steps_per_s`` is the JSBSim frame rate of the flight loop with the system
-    switched in and the runner sampling every signal of the record each controller period
-    (:func:`~flightsmc.flight.jsbsim_runner.fly_jsbsim_xml`). Loading the model copy, assembling
+    switched in and the runner sampling the record every ``sample_every`` controller periods (4:
+    15 Hz at the scenario's 60 Hz; :func:`~flightsmc.flight.jsbsim_runner.fly_jsbsim_xml`); in
+    between Python only writes the precomputed ideal-model target and feedforward (five property
+    writes) and calls ``run()``. (The ideal model inside JSBSim, ``reference="xml"``, costs more
+    XML components a frame than those writes cost Python.) Loading the model copy, assembling
     the run and writing the .rrd are timed apart (``assemble_s``, ``recording_write_s``) and also
     reported folded in (``with_recording_ratio``).
 
@@ -161,6 +165,7 @@ def _bench_jsbsim_xml(spec: Any, tp: Any, design: Any, cfg: Any, *, repeats: int
     from .record import write_recording
 
     ac = load_aircraft_for(tp)
+    cfg = replace(cfg, sample_every=sample_every)
     system = system_xml(design, ac, channel_of(design, ac), controller_hz=cfg.controller_hz, dt_s=tp.dt_s,
                         u0=[tp.inputs[n] for n in design.triple.inputs],
                         y0=[tp.outputs[n] for n in design.triple.outputs], ideal_model=None)
@@ -186,8 +191,10 @@ def _bench_jsbsim_xml(spec: Any, tp: Any, design: Any, cfg: Any, *, repeats: int
     w, a = statistics.median(writes), statistics.median(assemble)
     with_rec = frames / (frames / c + a + w)
     return {
-        "benchmark": f"f16 longitudinal closed loop ({design.method} SMC as a JSBSim system, every signal sampled "
-                     f"each period) against the same flight replayed open loop, {cfg.duration_s:g} s x {repeats}",
+        "benchmark": f"f16 longitudinal closed loop ({design.method} SMC as a JSBSim system, record "
+                     f"sampled every {sample_every} periods) against the same flight replayed open loop, "
+                     f"{cfg.duration_s:g} s x {repeats}",
+        "sample_every": sample_every,
         "controller": "jsbsim-xml",
         "jsbsim_dt_s": tp.dt_s,
         "controller_hz": 1.0 / system.period_s,

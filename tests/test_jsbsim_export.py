@@ -178,3 +178,33 @@ def test_runner_refuses_what_the_system_does_not_model(f16):
     tp, design = f16
     with pytest.raises(SimulationError, match="sensor_noise is not modelled"):
         fly_jsbsim_xml(design, tp, FlightConfig(duration_s=1.0, sensor_noise={"q": 1e-3}))
+
+
+def test_sparse_sampling_matches_the_python_run(tmp_path):
+    """With ``sample_every = 4`` the XML runner reads JSBSim only every 4th period (the law runs
+    inside JSBSim in between); its samples equal the Python runner's at the same instants."""
+    import sys
+    from dataclasses import replace
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scenarios"))
+    import f16_longitudinal
+
+    from flightsmc.flight.closed_loop import FlightConfig, fly
+    from flightsmc.flight.jsbsim_runner import fly_jsbsim_xml
+    from flightsmc.flight.linearise import linearise
+    from flightsmc.flight.trim import trim
+    from flightsmc.scenario import design_for
+
+    spec = f16_longitudinal.SPEC
+    tp = trim(spec.aircraft, spec.design_point)
+    design = design_for(linearise(tp, spec.channel), method="auto", options=spec.design_options)
+    cfg = FlightConfig(duration_s=8.0, controller_hz=spec.controller_hz, commands=spec.commands,
+                       tracked=spec.tracked, sample_every=4)
+    py = fly(design, tp, cfg)
+    xml = fly_jsbsim_xml(design, tp, cfg)
+    assert py.t.shape == xml.t.shape
+    np.testing.assert_allclose(xml.t, py.t, atol=1e-12)
+    for i in range(py.y.shape[1]):
+        span = max(float(np.ptp(py.y[:, i])), 1e-12)
+        assert float(np.max(np.abs(xml.y[:, i] - py.y[:, i]))) <= 1e-6 * span

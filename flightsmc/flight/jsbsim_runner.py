@@ -122,9 +122,11 @@ def xml_session(trim_point: TrimPoint, system: ExportedSystem, *, aircraft: str 
     return session
 
 
-def _compile(getters: list, setters: list, run: Any, frames: int) -> tuple[Any, Any]:
-    """Straight-line ``sample() -> tuple`` and ``period(values, n_frames) -> tuple`` (writes
-    ``values`` to ``setters``, runs the frames, reads ``getters``) without per-call list building."""
+def _compile(getters: list, setters: list, run: Any, frames: int) -> tuple[Any, Any, Any, Any]:
+    """Straight-line ``sample() -> tuple``, ``period(values, n_frames) -> tuple`` (writes
+    ``values`` to ``setters``, runs the frames, reads ``getters``) and ``quiet(values)`` (writes and
+    runs the frames of an unrecorded period, reading nothing) and ``run_only()`` (the frames alone),
+    without per-call list building."""
     ns: dict[str, Any] = {"run": run}
     ns.update({f"g{i}": g for i, g in enumerate(getters[0])})
     ns.update({f"h{i}": g for i, g in enumerate(getters[1])})
@@ -136,8 +138,14 @@ def _compile(getters: list, setters: list, run: Any, frames: int) -> tuple[Any, 
         src += [f"    w{i}(v{i})" for i in range(len(setters))]
     src += ["    if n_frames == 1:", "        run()", "    else:"] + ["        run()"] * frames
     src.append("    return (" + "".join(f"h{i}(), " for i in range(len(getters[1]))) + ")")
+    src.append("def quiet(values):")
+    if setters:
+        src.append("    " + ", ".join(f"v{i}" for i in range(len(setters))) + ", = values")
+        src += [f"    w{i}(v{i})" for i in range(len(setters))]
+    src += ["    run()"] * frames
+    src += ["def run_only():"] + ["    run()"] * frames
     exec("\n".join(src), ns)  # noqa: S102 - source built above from fixed names only
-    return ns["sample"], ns["period"]
+    return ns["sample"], ns["period"], ns["quiet"], ns["run_only"]
 
 
 def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = None, *,
@@ -217,7 +225,7 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
         W = R.tolist()
     else:
         written, W = [], [[]] * (n_steps + 1)
-    sample, period = _compile([[s.node(p).get_double_value for p in before],
+    sample, period, quiet, run_only = _compile([[s.node(p).get_double_value for p in before],
                                [s.node(p).get_double_value for p in after]],
                               [s.node(p).set_double_value for p in written], s.fdm.run, frames)
     a_lo, a_hi = cfg.alpha_limits_deg
@@ -227,9 +235,21 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
     end_reason = "completed"
     rec_b: list[tuple] = []
     rec_a: list[tuple] = []
+    every = max(1, cfg.sample_every)
+    ks: list[int] = []
+    last_w: list[float] | None = None
     s.set(system.enable, 1.0)
     t0 = time.perf_counter()
     for k in range(n_steps + 1):
+        if k % every and k != n_steps:
+            # An unrecorded period: the law runs inside JSBSim; Python writes the reference only
+            # when it changed, reads nothing and runs the frames.
+            if written and W[k] != last_w:
+                last_w = W[k]
+                quiet(last_w)
+            else:
+                run_only()
+            continue
         v = sample()
         alpha, nz, agl = v[i_alpha], v[i_nz], v[i_agl]
         if any(v[i] != v[i] for i in i_out):
@@ -251,8 +271,10 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
             gust_at = math.inf
             events.append((k * T, "INFO", "wind gust on"))
         # The law runs in the first frame of each period; the last period needs only that frame.
-        rec_a.append(period(W[k], 1 if k == n_steps else frames))
+        last_w = W[k]
+        rec_a.append(period(last_w, 1 if k == n_steps else frames))
         rec_b.append(v)
+        ks.append(k)
     loop_wall = time.perf_counter() - t0
     s.set(system.enable, 0.0)
 
@@ -262,8 +284,8 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
     DY = out_scale * B[:, i_out] - y0
     A = np.array(rec_a).reshape(n_all, len(after))
     S, UE, CMD = A[:, :m], A[:, m:2 * m], A[:, 2 * m:3 * m]
-    DEM = (A[:, 3 * m:] if reference == "xml" else u0 + U_ff[:n_all]) - UE
-    times = np.arange(n_all) * T
+    DEM = (A[:, 3 * m:] if reference == "xml" else u0 + U_ff[ks]) - UE
+    times = np.array(ks, dtype=float) * T
     # Saturation (clipped commands) and the boundary-layer event, as the Python runner reports them.
     clipped = CMD != DEM
     sat_steps = int(np.count_nonzero(clipped.any(axis=1)))
@@ -287,16 +309,16 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
     t_end = float(times[-1]) if n_all else 0.0
     events.append((t_end, "INFO" if end_reason == "completed" else "ERROR", f"end of run: {end_reason}"))
     events.sort(key=lambda e: e[0])
-    every = max(1, cfg.sample_every)
-    idx = np.arange(0, n_all, every)
-    fl = B[idx][:, i_rec]
+    fl = B[:, i_rec]
     vel = fl[:, -3:]
-    pos = np.vstack([np.zeros((1, 3)), np.cumsum(vel[:-1] * (every * T), axis=0)]) if idx.size else np.zeros((0, 3))
-    buf = {"t": times[idx], "y": DY[idx], "y_m": Y_m[idx], "u": CMD[idx] - u0, "demand": DEM[idx] - u0,
-           "s": S[idx], "flight": fl, "pos": pos}
+    pos = (np.vstack([np.zeros((1, 3)), np.cumsum(vel[:-1] * np.diff(times)[:, None], axis=0)]) if n_all
+           else np.zeros((0, 3)))
+    buf = {"t": times, "y": DY, "y_m": Y_m[ks], "u": CMD - u0, "demand": DEM - u0, "s": S, "flight": fl,
+           "pos": pos}
     run = _assemble(buf, trim_point, triple, lo - u0, hi - u0, delta, events, end_reason,
                     sat_steps / max(1, n_all), tuple(sat_intervals), tracked, controller_hz=1.0 / T)
     run.metrics["controller"] = "jsbsim-xml"
     run.metrics["loop_wall_s"] = loop_wall
-    run.metrics["jsbsim_frames"] = max(0, n_all - 1) * frames + (1 if end_reason == "completed" else frames)
+    last_k = ks[-1] if ks else 0
+    run.metrics["jsbsim_frames"] = last_k * frames + (1 if end_reason == "completed" else frames)
     return run
