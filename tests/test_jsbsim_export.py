@@ -184,7 +184,6 @@ def test_sparse_sampling_matches_the_python_run(tmp_path):
     """With ``sample_every = 4`` the XML runner reads JSBSim only every 4th period (the law runs
     inside JSBSim in between); its samples equal the Python runner's at the same instants."""
     import sys
-    from dataclasses import replace
     from pathlib import Path
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scenarios"))
