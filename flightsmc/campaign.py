@@ -53,6 +53,7 @@ Campaign file (TOML; every table and key is checked, an unknown key is an error)
 
     [metrics]
     tracking_scale = { theta = 0.05, V = 10.0 }   # default: the largest command amplitude per output
+    reference = "flight_point"      # the ideal model tracked: of the flown point (default) or "design"
 
     [faults]                        # TEST ONLY: deliberately broken runs, by run_id
     raise = [3]                     # the run raises RuntimeError
@@ -78,8 +79,23 @@ moment (q̄ S C), ``metrics/aero-rp-x-in`` moves the aerodynamic reference point
 i.e. C_mα). Property writes happen after the trim is placed, so an uncertain aircraft starts off
 trim and the controller has to absorb it.
 
-Output directory: ``campaign.json`` (the resolved definition and its fingerprint), ``trims.json``
-and ``designs/`` (made once, reused on resume: the design's time-bounded polish need not repeat
+Reference (the ideal model, hence y_m, the feedforward and the tracking error). With
+``reference = "flight_point"`` (the default) every controller flown at a point follows the *same*
+ideal model: :func:`~flightsmc.ideal_model.lqr_ideal_model` of the channel linearised at that
+point's own trim, with the input scaling :func:`~flightsmc.flight.closed_loop.prepare_flight` uses
+(a quarter of each input's range). It is what the pilot should get there and its feedforward
+u_ff = L_x x_m + L_r r is the best linear one for that plant, so it depends on the flight point
+only, never on the controller: tracking errors of different controllers at a point are measured
+against one reference, and a comparison (scheduled against single-point) compares feedback laws
+only. It is made once per output directory in the driver (``references.json``, reused on resume,
+the same for any number of workers) and shipped to the workers with each run. ``reference =
+"design"`` is the former behaviour, kept for comparison: :func:`~flightsmc.flight.closed_loop.fly`'s
+default, the ideal model of the *flown design's* triple, so that each controller is scored against
+a reference of its own (a scheduled design's interpolated triple moves its reference and its
+feedforward with it). At the point a design was made at, both references are the same model.
+
+Output directory: ``campaign.json`` (the resolved definition and its fingerprint), ``trims.json``,
+``references.json`` and ``designs/`` (made once, reused on resume: the design's time-bounded polish need not repeat
 under load), ``results.jsonl`` (one JSON object per run, appended and flushed as each run
 finishes), ``rrd/`` (with ``record``), ``summary.json``, ``summary.txt`` and ``envelope_*.png``.
 
@@ -103,8 +119,10 @@ campaign can be extended.
 
 Summary: per (controller, flight point) the success rate (stable runs / runs), worst and median
 ``tracking_error`` (a diverged run counts as infinite), worst RMS per tracked output, median and
-worst saturation; PNG envelope plots (Mach × altitude, cells coloured by the worst case, value
-printed) written by a small built-in PNG encoder (zlib + struct; no plotting library needed).
+worst saturation; with several controllers a table of worst and median tracking error per
+controller and point; the reference used is named. PNG envelope plots (Mach × altitude, cells
+coloured by the worst case, value printed) written by a small built-in PNG encoder (zlib +
+struct; no plotting library needed).
 
 Per-run ``.rrd`` files are written by the workers: on a remote cluster ``-o`` must be on a file
 system the workers share.
@@ -144,6 +162,9 @@ __all__ = [
     "derive_seed",
     "prepare_campaign",
     "execute_run",
+    "fly_task",
+    "reference_model",
+    "load_reference",
     "run_campaign",
     "read_results",
     "summarise",
@@ -155,6 +176,7 @@ __all__ = [
 RESULTS = "results.jsonl"
 _FAULTS = ("raise", "exit", "bad_property")
 _BAD_PROPERTY = "fault/no-such-property"
+REFERENCES = ("flight_point", "design")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -244,6 +266,7 @@ class Campaign:
     properties: Mapping[str, float] = field(default_factory=dict)
     uncertainty: Uncertainty = field(default_factory=Uncertainty)
     tracking_scale: Mapping[str, float] = field(default_factory=dict)
+    reference: str = "flight_point"
     record: bool = False
     faults: Mapping[str, tuple[int, ...]] = field(default_factory=dict)
 
@@ -259,7 +282,7 @@ class Campaign:
             "tracked": None if self.tracked is None else list(self.tracked),
             "turbulence": None if self.turbulence is None else asdict(self.turbulence),
             "properties": dict(sorted(self.properties.items())), "uncertainty": self.uncertainty.to_json(),
-            "tracking_scale": dict(sorted(self.tracking_scale.items())),
+            "tracking_scale": dict(sorted(self.tracking_scale.items())), "reference": self.reference,
             "faults": {k: list(v) for k, v in sorted(self.faults.items())},
         }
 
@@ -545,7 +568,10 @@ def load_campaign(path: str | Path) -> Campaign:
         turbulence_seed=u.get("turbulence_seed", bool, True), **tables)
 
     m = top.sub("metrics")
-    m.check(["tracking_scale"])
+    m.check(["tracking_scale", "reference"])
+    reference = m.get("reference", str, "flight_point")
+    if reference not in REFERENCES:
+        m.fail(f"metrics.reference must be one of {list(REFERENCES)}, got {reference!r}")
     ms = m.sub("tracking_scale")
     scale = {}
     for k in ms.table:
@@ -570,7 +596,7 @@ def load_campaign(path: str | Path) -> Campaign:
                     runs=runs, flight_points=tuple(points), controllers=tuple(controllers), duration_s=duration,
                     controller_hz=hz, commands=commands, tracked=tuple(tracked) if tracked is not None else None,
                     turbulence=turbulence, properties=properties, uncertainty=unc, tracking_scale=scale,
-                    record=record, faults=faults)
+                    reference=reference, record=record, faults=faults)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -590,13 +616,17 @@ def _write_json(path: Path, data: Any) -> None:
 def prepare_campaign(campaign: Campaign, out: Path, *, say: Any = None) -> dict[str, Any]:
     """Trim every point, make every controller's design at every flight point, check the file.
 
-    Done once per output directory: ``campaign.json``, ``trims.json`` and ``designs/`` are
-    written, and reused (not remade) when the directory is resumed.
+    Done once per output directory: ``campaign.json``, ``trims.json``, ``references.json`` and
+    ``designs/`` are written, and reused (not remade) when the directory is resumed. A design
+    point shared by several controllers (the single design's point and a schedule node) is
+    designed once, so that those controllers fly the same law there.
 
     Returns
     -------
     dict
-        ``trims`` {label: TrimPoint dict} and ``designs`` {controller: {label: design dict}}.
+        ``trims`` {label: TrimPoint dict}, ``designs`` {controller: {label: design dict}} and
+        ``references`` {label: ideal-model dict} (empty with ``reference = "design"`` or without
+        commands).
 
     Raises
     ------
@@ -643,31 +673,83 @@ def prepare_campaign(campaign: Campaign, out: Path, *, say: Any = None) -> dict[
     tps = {k: load_trim_point(v) for k, v in trims.items()}
     # Designs: one file per (controller, flight point), the design that point is flown with.
     designs: dict[str, dict[str, dict]] = {}
+    made: dict[tuple[str, str, str], Any] = {}  # (point, method, options) -> design, shared by controllers
     for c in campaign.controllers:
         folder = out / "designs" / c.name
         files = {p: folder / f"{_safe(p)}.json" for p in campaign.flight_points}
         if not all(f.exists() for f in files.values()):
             folder.mkdir(parents=True, exist_ok=True)
-            for p, design in _designs_for(campaign, c, tps, ac, say).items():
+            for p, design in _designs_for(campaign, c, tps, ac, say, made).items():
                 check_design_fits(design, ac, campaign.channel)
                 _write_json(files[p], design.to_dict())
         designs[c.name] = {p: json.loads(f.read_text()) for p, f in files.items()}
+    # References: one ideal model per flight point, whatever the controller (module docstring).
+    references: dict[str, dict] = {}
+    if campaign.reference == "flight_point" and campaign.commands:
+        refs_path = out / "references.json"
+        references = json.loads(refs_path.read_text()) if refs_path.exists() else {}
+        missing = [p for p in campaign.flight_points if p not in references]
+        if missing:
+            for p in missing:
+                say(f"[{campaign.name}] reference (ideal model) at {p}")
+                references[p] = reference_model(campaign, tps[p], ac)
+            _write_json(refs_path, references)
+        references = {p: references[p] for p in campaign.flight_points}
     _preflight(campaign, tps[campaign.flight_points[0]], ac, ch)
-    return {"trims": trims, "designs": designs}
+    return {"trims": trims, "designs": designs, "references": references}
 
 
-def _design_at(campaign: Campaign, c: ControllerSpec, tp: Any, say: Any) -> Any:
+def reference_model(campaign: Campaign, tp: Any, ac: Any) -> dict[str, Any]:
+    """The ideal model every controller flown at ``tp`` follows, as plain data (JSON exact).
+
+    :func:`~flightsmc.ideal_model.lqr_ideal_model` of the channel linearised at ``tp`` itself,
+    tracking what :func:`~flightsmc.flight.closed_loop.fly` would track, with the input scaling
+    :func:`~flightsmc.flight.closed_loop.prepare_flight` uses: the very model ``fly`` builds by
+    default for a design made at ``tp`` (it is built here by ``prepare_flight`` itself).
+    """
+    from types import SimpleNamespace
+
+    from .flight.closed_loop import FlightConfig, prepare_flight
+    from .flight.linearise import linearise
+
+    triple = linearise(tp, campaign.channel)
+    cfg = FlightConfig(duration_s=campaign.duration_s, controller_hz=campaign.controller_hz,
+                       commands=tuple(campaign.commands), tracked=campaign.tracked)
+    try:
+        model = prepare_flight(SimpleNamespace(triple=triple), tp, cfg, ac, None).model
+    except FlightSmcError as exc:
+        raise CampaignError(f"{campaign.source}: reference at {tp.flight_point.label}: {exc}") from None
+    return {"flight_point": tp.flight_point.label, "states": list(triple.states), "inputs": list(triple.inputs),
+            "outputs": list(model.outputs), "tracked": list(model.tracked),
+            **{k: np.asarray(getattr(model, k), dtype=float).tolist() for k in ("A_m", "B", "C", "L_x", "L_r")}}
+
+
+def load_reference(data: Mapping[str, Any]) -> Any:
+    """The :class:`~flightsmc.ideal_model.IdealModel` of a :func:`reference_model` dict."""
+    from .ideal_model import IdealModel
+
+    return IdealModel(**{k: np.array(data[k], dtype=float) for k in ("A_m", "B", "C", "L_x", "L_r")},
+                      tracked=tuple(data["tracked"]), outputs=tuple(data["outputs"]))
+
+
+def _design_at(campaign: Campaign, c: ControllerSpec, tp: Any, say: Any, made: dict | None = None) -> Any:
     from .flight.linearise import linearise
     from .scenario import design_for
 
+    key = (tp.flight_point.label, c.method, json.dumps(dict(c.options), sort_keys=True))
+    if made is not None and key in made:
+        return made[key]
     t0 = time.perf_counter()
     design = design_for(linearise(tp, campaign.channel), method=c.method, options=c.options)
     say(f"[{campaign.name}] {c.name}: {design.method} design at {tp.flight_point.label} "
         f"({time.perf_counter() - t0:.2f} s)")
+    if made is not None:
+        made[key] = design
     return design
 
 
-def _designs_for(campaign: Campaign, c: ControllerSpec, tps: Mapping[str, Any], ac: Any, say: Any) -> dict[str, Any]:
+def _designs_for(campaign: Campaign, c: ControllerSpec, tps: Mapping[str, Any], ac: Any, say: Any,
+                 made: dict | None = None) -> dict[str, Any]:
     from .design import load_design
     from .schedule import build_schedule
 
@@ -675,9 +757,9 @@ def _designs_for(campaign: Campaign, c: ControllerSpec, tps: Mapping[str, Any], 
         design = load_design(c.design_file)
         return dict.fromkeys(campaign.flight_points, design)
     if c.design_point is not None:
-        design = _design_at(campaign, c, tps[c.design_point], say)
+        design = _design_at(campaign, c, tps[c.design_point], say, made)
         return dict.fromkeys(campaign.flight_points, design)
-    nodes = [(tps[p], _design_at(campaign, c, tps[p], say)) for p in c.schedule]
+    nodes = [(tps[p], _design_at(campaign, c, tps[p], say, made)) for p in c.schedule]
     try:
         schedule = build_schedule(nodes, variable=c.variable, mode=c.mode)
     except FlightSmcError as exc:
@@ -724,6 +806,7 @@ def _task(campaign: Campaign, context: Mapping[str, Any], run_id: int, out: Path
         "campaign": campaign.name, "spec": spec,
         "design": context["designs"][spec["controller"]][spec["flight_point"]],
         "trim": context["trims"][spec["flight_point"]], "aircraft": campaign.aircraft,
+        "reference": context.get("references", {}).get(spec["flight_point"]),
         "flight": {"duration_s": campaign.duration_s, "controller_hz": campaign.controller_hz,
                    "commands": [asdict(c) for c in campaign.commands],
                    "tracked": None if campaign.tracked is None else list(campaign.tracked),
@@ -819,12 +902,27 @@ def execute_run(task: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _fly(task: Mapping[str, Any], fault: str | None) -> dict[str, Any]:
+    from .record import write_recording
+
+    spec = task["spec"]
+    run, applied = fly_task(task, fault)
+    result = {"stable": run.stable, "end_reason": run.end_reason, "applied": applied,
+              "metrics": flat_metrics(run.metrics, task["tracking_scale"])}
+    if task.get("rrd"):
+        rid = f"{task['campaign']}-run{spec['run_id']:05d}"
+        title = f"{task['campaign']} run {spec['run_id']} ({spec['controller']} at {spec['flight_point']})"
+        result["rrd"] = str(write_recording(task["rrd"], run.record(title), recording_id=rid))
+    return result
+
+
+def fly_task(task: Mapping[str, Any], fault: str | None = None) -> tuple[Any, dict[str, float]]:
+    """Fly one run's payload: its :class:`~flightsmc.flight.closed_loop.FlightRun` (time series
+    included) and the JSBSim properties the draw wrote. Raises on the run's own errors."""
     from .design import SMCDesign
     from .flight.aircraft import load_aircraft
     from .flight.closed_loop import Command, FlightConfig, Turbulence, fly
     from .flight.fdm import trimmed_session
     from .flight.trim import load_trim_point
-    from .record import write_recording
 
     spec, inputs, fl = task["spec"], task["spec"]["inputs"], task["flight"]
     if fault == "raise":
@@ -851,15 +949,17 @@ def _fly(task: Mapping[str, Any], fault: str | None) -> dict[str, Any]:
         turbulence=None if turb is None else Turbulence(**(turb | {"seed": inputs["turbulence_seed"]})),
         properties=props, sensor_noise=inputs.get("sensor_noise", {}), sensor_bias=inputs.get("sensor_bias", {}),
         actuator_tau_s=inputs.get("actuator_tau_s", {}), noise_seed=inputs["noise_seed"])
-    run = fly(design, tp, cfg, aircraft=ac, session=s)
+    model = None
+    if task.get("reference") is not None:
+        model = load_reference(task["reference"])
+        ref = task["reference"]
+        if (tuple(ref["inputs"]), tuple(ref["outputs"])) != (design.triple.inputs, design.triple.outputs):
+            raise CampaignError(f"the reference at {spec['flight_point']} has inputs {ref['inputs']} and outputs "
+                                f"{ref['outputs']}, the design {list(design.triple.inputs)} and "
+                                f"{list(design.triple.outputs)}")
+    run = fly(design, tp, cfg, aircraft=ac, session=s, ideal_model=model)
     applied.update(props)
-    result = {"stable": run.stable, "end_reason": run.end_reason, "applied": applied,
-              "metrics": flat_metrics(run.metrics, task["tracking_scale"])}
-    if task.get("rrd"):
-        rid = f"{task['campaign']}-run{spec['run_id']:05d}"
-        title = f"{task['campaign']} run {spec['run_id']} ({spec['controller']} at {spec['flight_point']})"
-        result["rrd"] = str(write_recording(task["rrd"], run.record(title), recording_id=rid))
-    return result
+    return run, applied
 
 
 # ---------------------------------------------------------------------------------------------
@@ -1097,7 +1197,13 @@ def _fmt(v: Any, width: int = 10) -> str:
     return f"{v:>{width}.4g}"
 
 
-def format_summary(table: Sequence[Mapping[str, Any]]) -> str:
+_REFERENCE_TEXT = {
+    "flight_point": "y_ideal: the ideal model of the flown point's own linearisation, the same for every controller",
+    "design": "y_ideal: the ideal model of each flown design's own triple (differs between controllers)",
+}
+
+
+def format_summary(table: Sequence[Mapping[str, Any]], *, reference: str | None = None) -> str:
     """The summary as a text table (and a controller comparison when there are several)."""
     outs = sorted({k for t in table for k in t["worst_tracking_rms"]})
     head = (f"{'controller':<12}{'flight point':<26}{'runs':>5}{'failed':>7}{'success':>8}{'worst err':>10}"
@@ -1113,14 +1219,18 @@ def format_summary(table: Sequence[Mapping[str, Any]]) -> str:
     if len(ctrls) > 1:
         by = {(t["controller"], t["flight_point"]): t for t in table}
         points = list(dict.fromkeys(t["flight_point"] for t in table))
-        lines += ["", "worst-case tracking error by controller (tracking_error = max RMS error / tracking scale)",
-                  f"{'flight point':<26}" + "".join(f"{c:>14}" for c in ctrls)]
+        lines += ["", "worst-case tracking error by controller, and the median over the draws (tracking_error = "
+                  "max RMS error / tracking scale)",
+                  f"{'flight point':<26}" + "".join(f"{c + ' worst':>18}{c + ' median':>18}" for c in ctrls)]
         for p in points:
-            lines.append(f"{p:<26}" + "".join(_fmt(by[(c, p)]["worst_tracking_error"] if (c, p) in by else None, 14)
-                                              for c in ctrls))
+            lines.append(f"{p:<26}" + "".join(
+                _fmt(by[(c, p)][k] if (c, p) in by else None, 18)
+                for c in ctrls for k in ("worst_tracking_error", "median_tracking_error")))
     lines.append("")
     lines.append("err: tracking_error = max over tracked outputs of RMS(y - y_ideal) / tracking scale (a diverged "
                  "run counts as inf); success = stable runs / runs; sat = fraction of steps with an input clipped")
+    if reference is not None:
+        lines.append(_REFERENCE_TEXT.get(reference, f"reference: {reference}"))
     return "\n".join(lines) + "\n"
 
 
@@ -1132,7 +1242,13 @@ def write_summary(out: str | Path, rows: Mapping[int, Mapping[str, Any]] | Itera
     out = Path(out)
     rows = list(rows.values()) if isinstance(rows, Mapping) else list(rows)
     table = summarise(rows)
-    text = format_summary(table)
+    reference = campaign.reference if campaign is not None else None
+    if reference is None and (out / "campaign.json").is_file():
+        try:
+            reference = json.loads((out / "campaign.json").read_text())["definition"].get("reference", "design")
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            reference = None
+    text = format_summary(table, reference=reference)
     (out / "summary.txt").write_text(text)
     pngs = []
     ctrls = list(dict.fromkeys(t["controller"] for t in table))
@@ -1150,7 +1266,8 @@ def write_summary(out: str | Path, rows: Mapping[int, Mapping[str, Any]] | Itera
             path = out / f"envelope_{c}_{label}.png"
             write_png(path, render_envelope(cells, lo, hi))
             pngs.append(path.name)
-    summary = {"campaign": campaign.name if campaign else None, "table": _json_safe(table), "plots": pngs}
+    summary = {"campaign": campaign.name if campaign else None, "reference": reference, "table": _json_safe(table),
+               "plots": pngs}
     _write_json(out / "summary.json", summary)
     return summary
 

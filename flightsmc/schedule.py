@@ -9,9 +9,16 @@ from, an ordinary :class:`~flightsmc.design.SMCDesign` whose
 
 - law matrices ``F``, ``G_l`` (eq. 4.76) and gains are interpolated linearly in σ between the two
   bracketing nodes (held at the end nodes outside their range — no extrapolation), and
-- plant triple (A, B, C) is interpolated the same way; :func:`~flightsmc.flight.closed_loop.fly`
-  builds the ideal model of model following (§7.3.1) from it, so the feed-forward is scheduled
-  with the feedback and nothing of the flown point's own linearisation is used.
+- plant triple (A, B, C) is interpolated the same way; the runtime law uses it (the (FCB)⁻¹ of
+  the interpolated surface, below).
+
+The reference is not part of the schedule. A campaign (:mod:`flightsmc.campaign`) flies every
+controller at a point against one ideal model, that of the flown point's own linearisation
+(what the pilot should get there, with the best linear feedforward for that plant), so that a
+scheduled and a single-point controller are scored against the same y_m and differ only in their
+feedback law. :func:`~flightsmc.flight.closed_loop.fly` called without ``ideal_model`` would
+instead build the ideal model, and the feedforward L_x x_m + L_r r, from the interpolated triple:
+a reference that moves with the controller, unfit for comparing controllers.
 
 Interpolating F is meaningful here because every static design is normalised the same way: with
 ``F2 = B2⁻¹`` (the default of :class:`~flightsmc.smc.static.StaticOptions`) FCB = I at its node,

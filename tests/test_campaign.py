@@ -346,3 +346,88 @@ def test_schedule_interpolates_between_nodes_and_holds_outside():
     near = build_schedule(nodes, variable="mach", mode="nearest")
     assert np.array_equal(near.at(mid).matrices["F"], (d0 if lam < 0.5 else d1).matrices["F"])
     assert dm.to_dict()["info"]["schedule"]["nodes"][0]["weight"] == pytest.approx(1 - lam)
+
+
+_FAIR = """
+[campaign]
+name = "fair"
+scenario = "f16_longitudinal"
+master_seed = 3
+runs = 4
+
+[flight]
+points = ["mach=0.30,alt_ft=5000", "mach=0.45,alt_ft=10000"]
+duration_s = 4.0
+commands = [{ output = "theta", kind = "doublet", amplitude = 0.05, start_s = 0.5, width_s = 0.5 },
+            { output = "V", kind = "step", amplitude = 10.0, start_s = 2.0 }]
+
+[controllers.single]
+design_point = "mach=0.30,alt_ft=5000"
+
+[controllers.scheduled]
+schedule = ["mach=0.30,alt_ft=5000", "mach=0.70,alt_ft=10000"]
+variable = "qbar_psf"
+
+[uncertainty]
+mass_delta_lbs = { uniform = [-800.0, 800.0] }
+scale = { "metrics/Sw-sqft" = { uniform = [0.95, 1.05] } }
+actuator_tau_s = { elevator = { uniform = [0.02, 0.05] } }
+sensor_noise = { q = 0.001, theta = 0.0005 }
+"""
+
+
+@pytest.mark.jsbsim
+def test_controllers_at_a_point_follow_one_reference(tmp_path):
+    """Fairness: every controller flown at a point follows the ideal model of that point's own
+    linearisation (the same y_m for the same draw), and at a schedule node shared with the single
+    design the two controllers are the same controller (identical rows)."""
+    from flightsmc.design import SMCDesign
+    from flightsmc.flight.aircraft import load_aircraft
+    from flightsmc.flight.closed_loop import FlightConfig, prepare_flight
+    from flightsmc.flight.linearise import linearise
+    from flightsmc.flight.trim import load_trim_point
+    from flightsmc.ideal_model import lqr_ideal_model
+
+    c = cp.load_campaign(_write(tmp_path, _FAIR))
+    assert [x.name for x in c.controllers] == ["single", "scheduled"] and c.reference == "flight_point"
+    out = tmp_path / "fair"
+    context = cp.prepare_campaign(c, out)
+    assert sorted(context["references"]) == sorted(c.flight_points)
+    assert json.loads((out / "references.json").read_text()) == context["references"]
+    ac = load_aircraft("f16")
+    runs = {i: cp.fly_task(cp._task(c, context, i, out, record=False))[0] for i in range(4)}
+    for k, point in enumerate(c.flight_points):
+        single, sched = runs[2 * k], runs[2 * k + 1]
+        assert single.flight_point == sched.flight_point == point
+        np.testing.assert_array_equal(single.y_ideal, sched.y_ideal)
+        assert np.ptp(single.y_ideal[:, single.outputs.index("V")]) > 5.0  # the commands reached the model
+        # It is the point's own LQR ideal model, with prepare_flight's input scaling.
+        tp = load_trim_point(context["trims"][point])
+        triple = linearise(tp, c.channel)
+        ref = cp.load_reference(context["references"][point])
+        own = lqr_ideal_model(triple, ("theta", "V"), input_scale={n: 0.25 * (ac.inputs[n].max - ac.inputs[n].min)
+                                                                    for n in triple.inputs})
+        for name in ("A_m", "B", "C", "L_x", "L_r"):
+            np.testing.assert_allclose(getattr(ref, name), getattr(own, name), rtol=1e-12, atol=1e-12)
+    # Off the node the scheduled law differs, so the shared y_m is not a coincidence of equal laws.
+    d_single, d_sched = (context["designs"][n][c.flight_points[1]] for n in ("single", "scheduled"))
+    assert not np.array_equal(d_single["matrices"]["F"], d_sched["matrices"]["F"])
+    assert not np.array_equal(runs[2].y, runs[3].y)
+    # At the shared node: one design, and the same row for both controllers.
+    d_single, d_sched = (context["designs"][n][c.flight_points[0]] for n in ("single", "scheduled"))
+    assert d_single["matrices"] == d_sched["matrices"] and d_single["triple"] == d_sched["triple"]
+    np.testing.assert_array_equal(runs[0].y, runs[1].y)
+    rows = [cp.execute_run(cp._task(c, context, i, out, record=False)) for i in (0, 1)]
+    assert [r["status"] for r in rows] == ["ok", "ok"]
+    for key in ("draw", "flight_point", "inputs", "stable", "end_reason", "applied", "metrics"):
+        assert rows[0][key] == rows[1][key], key
+    # There the reference is also what fly builds by default for the single design (made at that point).
+    tp0 = load_trim_point(context["trims"][c.flight_points[0]])
+    cfg = FlightConfig(duration_s=c.duration_s, controller_hz=c.controller_hz, commands=c.commands,
+                       tracked=c.tracked)
+    default = prepare_flight(SMCDesign.from_dict(d_single), tp0, cfg, ac, None).model
+    np.testing.assert_array_equal(default.L_x, cp.load_reference(context["references"][c.flight_points[0]]).L_x)
+    # reference = "design" (the former behaviour): no shared model is shipped.
+    legacy = cp.load_campaign(_write(tmp_path, _FAIR + '[metrics]\nreference = "design"\n', "l.toml"))
+    assert legacy.fingerprint() != c.fingerprint()
+    assert cp.prepare_campaign(legacy, tmp_path / "legacy")["references"] == {}
