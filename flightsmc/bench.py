@@ -149,9 +149,10 @@ def _bench_jsbsim_xml(spec: Any, tp: Any, design: Any, cfg: Any, *, repeats: int
     the run and writing the .rrd are timed apart (``assemble_s``, ``recording_write_s``) and also
     reported folded in (``with_recording_ratio``).
 
-    ``bare_steps_per_s`` is bare JSBSim flying *the same flight*: the closed-loop run's commands
-    replayed open loop into an unmodified model (two property writes per period, the same
-    trajectory, no controller). A JSBSim frame of the manoeuvring F-16 costs up to twice a frame
+    ``bare_steps_per_s`` is bare JSBSim flying *the same flight*: the closed-loop run's recorded
+    commands replayed open loop into an unmodified model, each held over its recorded interval
+    (two property writes per sample, the same duration and nearly the same trajectory, no
+    controller). A JSBSim frame of the manoeuvring F-16 costs up to twice a frame
     at steady trim on this model, so a bare run held at trim (``trim_bare_steps_per_s``,
     ``ratio_vs_trim_bare``) measures the manoeuvre as much as the controller. ``ratio`` is the
     median over the repeats of each run's closed-loop rate over its own replay's rate (paired:
@@ -184,7 +185,7 @@ def _bench_jsbsim_xml(spec: Any, tp: Any, design: Any, cfg: Any, *, repeats: int
             closed.append(frames / run.metrics["loop_wall_s"])
             assemble.append(t1 - t0 - run.metrics["loop_wall_s"])
             writes.append(t2 - t1)
-            bare.append(_replay_rate(tp, turb, run, system.frames))
+            bare.append(_replay_rate(tp, turb, run, system.frames * sample_every))
             trim_bare.append(_bare_rate(tp, turb, frames))
             paired.append(closed[-1] / bare[-1])
     c, b, tb = statistics.median(closed), statistics.median(bare), statistics.median(trim_bare)
@@ -214,7 +215,8 @@ def _bench_jsbsim_xml(spec: Any, tp: Any, design: Any, cfg: Any, *, repeats: int
 
 
 def _replay_rate(tp: Any, properties: dict[str, float], run: Any, frames: int) -> float:
-    """Frames per second of bare JSBSim replaying ``run``'s commands open loop (same flight)."""
+    """Frames per second of bare JSBSim replaying ``run``'s recorded commands open loop, each held
+    for ``frames`` frames (the frames between two recorded samples): the same flight."""
     from .flight.aircraft import load_aircraft
     from .flight.fdm import trimmed_session
 
