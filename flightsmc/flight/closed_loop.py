@@ -345,6 +345,25 @@ def prepare_flight(design: SMCDesign, trim_point: TrimPoint, cfg: FlightConfig, 
     )
 
 
+def divergence_reason(cfg: FlightConfig, *, nan: bool, alpha: float, nz: float, agl: float) -> str:
+    """Why a run ends early: NaN outputs, α or load factor out of range, or ground contact."""
+    if nan:
+        return "diverged: NaN in the outputs"
+    if not cfg.alpha_limits_deg[0] <= alpha <= cfg.alpha_limits_deg[1]:
+        return f"diverged: alpha {alpha:.1f} deg outside {cfg.alpha_limits_deg}"
+    if not cfg.nz_limits[0] <= nz <= cfg.nz_limits[1]:
+        return f"diverged: load factor {nz:.2f} g outside {cfg.nz_limits}"
+    return f"diverged: ground contact (h_agl {agl:.0f} ft)"
+
+
+def switch_gust_on(session: Session, gust: Gust, t: float) -> tuple[float, str, str]:
+    """Write the wind step of ``gust`` and return its event."""
+    session.fdm["atmosphere/wind-north-fps"] = gust.north_fps
+    session.fdm["atmosphere/wind-east-fps"] = gust.east_fps
+    session.fdm["atmosphere/wind-down-fps"] = gust.down_fps
+    return (t, "INFO", "wind gust on")
+
+
 def apply_flight_settings(session: Session, trim_point: TrimPoint, cfg: FlightConfig) -> None:
     """The initial offset, turbulence and property overrides of ``cfg``, written into a session at
     ``trim_point`` before the first frame.
@@ -461,17 +480,9 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
         if noisy:
             dy = [d + w for d, w in zip(dy, noise[k], strict=True)]
         alpha, nz, agl = get_alpha(), get_nz(), get_agl()
-        if any(v != v for v in dy):
-            end_reason = "diverged: NaN in the outputs"
-            break
-        if not a_lo <= alpha <= a_hi:
-            end_reason = f"diverged: alpha {alpha:.1f} deg outside {cfg.alpha_limits_deg}"
-            break
-        if not nz_lo <= nz <= nz_hi:
-            end_reason = f"diverged: load factor {nz:.2f} g outside {cfg.nz_limits}"
-            break
-        if agl < cfg.min_agl_ft:
-            end_reason = f"diverged: ground contact (h_agl {agl:.0f} ft)"
+        nan = any(v != v for v in dy)
+        if nan or not a_lo <= alpha <= a_hi or not nz_lo <= nz <= nz_hi or agl < cfg.min_agl_ft:
+            end_reason = divergence_reason(cfg, nan=nan, alpha=alpha, nz=nz, agl=agl)
             break
         # Model following of the output error (eq. 7.4): u = L_x x_m + L_r r - u_e(e_y).
         u_e, sw = step([a - b for a, b in zip(Ym_l[k], dy, strict=True)])
@@ -504,11 +515,8 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
                 set_value(v)
         u_prev = cmd
         if t >= gust_at:
-            s.fdm["atmosphere/wind-north-fps"] = cfg.gust.north_fps
-            s.fdm["atmosphere/wind-east-fps"] = cfg.gust.east_fps
-            s.fdm["atmosphere/wind-down-fps"] = cfg.gust.down_fps
             gust_at = math.inf
-            events.append((t, "INFO", "wind gust on"))
+            events.append(switch_gust_on(s, cfg.gust, t))
         for _ in range(frames):
             run_fdm()
     t_end = rec[-1][0] if rec else 0.0

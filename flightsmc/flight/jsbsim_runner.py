@@ -31,7 +31,9 @@ from .closed_loop import (
     FlightRun,
     _assemble,
     apply_flight_settings,
+    divergence_reason,
     prepare_flight,
+    switch_gust_on,
 )
 from .fdm import (
     Session,
@@ -252,24 +254,13 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
             continue
         v = sample()
         alpha, nz, agl = v[i_alpha], v[i_nz], v[i_agl]
-        if any(v[i] != v[i] for i in i_out):
-            end_reason = "diverged: NaN in the outputs"
-            break
-        if not a_lo <= alpha <= a_hi:
-            end_reason = f"diverged: alpha {alpha:.1f} deg outside {cfg.alpha_limits_deg}"
-            break
-        if not nz_lo <= nz <= nz_hi:
-            end_reason = f"diverged: load factor {nz:.2f} g outside {cfg.nz_limits}"
-            break
-        if agl < cfg.min_agl_ft:
-            end_reason = f"diverged: ground contact (h_agl {agl:.0f} ft)"
+        nan = any(v[i] != v[i] for i in i_out)
+        if nan or not a_lo <= alpha <= a_hi or not nz_lo <= nz <= nz_hi or agl < cfg.min_agl_ft:
+            end_reason = divergence_reason(cfg, nan=nan, alpha=alpha, nz=nz, agl=agl)
             break
         if k * T >= gust_at:
-            s.fdm["atmosphere/wind-north-fps"] = cfg.gust.north_fps
-            s.fdm["atmosphere/wind-east-fps"] = cfg.gust.east_fps
-            s.fdm["atmosphere/wind-down-fps"] = cfg.gust.down_fps
             gust_at = math.inf
-            events.append((k * T, "INFO", "wind gust on"))
+            events.append(switch_gust_on(s, cfg.gust, k * T))
         # The law runs in the first frame of each period; the last period needs only that frame.
         last_w = W[k]
         rec_a.append(period(last_w, 1 if k == n_steps else frames))
