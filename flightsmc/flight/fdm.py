@@ -21,6 +21,7 @@ import math
 import os
 import sys
 import tempfile
+import threading
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -145,8 +146,6 @@ _LOGGERS: dict[int, _CollectingLogger] = {}
 
 def _quiet_jsbsim_logger() -> None:
     """Route JSBSim's log messages (thread-local logger) to a collector, once per thread."""
-    import threading
-
     key = threading.get_ident()
     if key not in _LOGGERS and hasattr(jsbsim, "set_logger"):
         _LOGGERS[key] = _CollectingLogger()
@@ -209,6 +208,8 @@ class Session:
     properties : dict of str to float
     initial_controls : dict of str to float
         Control properties as loaded (before any trim); a trim starts from them.
+    load_messages : str
+        What JSBSim printed or logged while loading the model.
     """
 
     fdm: Any
@@ -217,6 +218,7 @@ class Session:
     dt_s: float
     properties: dict[str, float] = field(default_factory=dict)
     initial_controls: dict[str, float] = field(default_factory=dict)
+    load_messages: str = ""
     _nodes: dict[str, Any] = field(default_factory=dict, repr=False)
     _scratch: Any = field(default=None, repr=False)
 
@@ -366,7 +368,8 @@ def _check_properties(session: Session, aircraft: Aircraft) -> None:
 
 
 def new_session(aircraft: str | Aircraft, *, fcs: str | None = None, dt_s: float | None = None,
-                extra_properties: Mapping[str, float] | None = None, spinup: bool = True) -> Session:
+                extra_properties: Mapping[str, float] | None = None, spinup: bool = True,
+                systems: Mapping[str, str] | None = None) -> Session:
     """Load and configure a JSBSim FDM for a catalogue aircraft.
 
     Parameters
@@ -381,6 +384,12 @@ def new_session(aircraft: str | Aircraft, *, fcs: str | None = None, dt_s: float
         More settings, applied last.
     spinup : bool
         Run the catalogue's ``[spinup]`` ground run (rotorcraft) after configuring.
+    systems : mapping of str to str, optional
+        ``{name: <system> XML}`` to load with the model: the model is loaded from a copy of its
+        directory in a temporary JSBSim root (kept alive by the session) whose aircraft file
+        includes them; the installed package is never edited.
+
+    The session's ``load_messages`` holds what JSBSim printed or logged while loading.
 
     Raises
     ------
@@ -392,10 +401,18 @@ def new_session(aircraft: str | Aircraft, *, fcs: str | None = None, dt_s: float
     fcs_props = ac.fcs_properties(fcs_choice)
     dt = ac.dt_s if dt_s is None else float(dt_s)
     scratch = tempfile.TemporaryDirectory(prefix="flightsmc-jsbsim-")
+    root = None
+    if systems:
+        from .jsbsim_export import aircraft_root
+
+        aircraft_root(ac.model, dict(systems), scratch.name)
+        root = scratch.name
     err = ""
     _quiet_jsbsim_logger()
+    logger = _LOGGERS.get(threading.get_ident())
+    n_logged = len(logger.lines) if logger is not None else 0
     with captured_output() as log:
-        fdm = jsbsim.FGFDMExec(None)
+        fdm = jsbsim.FGFDMExec(root)
         fdm.set_debug_level(0)
         fdm.set_output_path(scratch.name)  # models that insist on CSV output write here
         fdm.set_dt(dt)
@@ -407,13 +424,17 @@ def new_session(aircraft: str | Aircraft, *, fcs: str | None = None, dt_s: float
         if ok:
             fdm.disable_output()
             fdm.disable_input()  # no sockets (the 737 declares an input port)
+    messages = log.text + "".join(logger.lines[n_logged:] if logger is not None else [])
     if not ok:
+        where = (f"a copy with systems {sorted(systems or {})} in {root}" if root
+                 else f"{jsbsim.get_default_root_dir()}/aircraft")
         raise AircraftError(
-            f"{ac.path}: JSBSim cannot load model {ac.model!r} from "
-            f"{jsbsim.get_default_root_dir()}/aircraft ({(err or log.text).strip()[-300:] or 'no message'})"
+            f"{ac.path}: JSBSim cannot load model {ac.model!r} from {where} "
+            f"({(err or messages).strip()[-300:] or 'no message'})"
         )
     session = Session(fdm=fdm, aircraft=ac, fcs=fcs_choice, dt_s=dt)
     session._scratch = scratch
+    session.load_messages = messages
     _check_properties(session, ac)
     settings = dict(ac.properties)
     settings.update(fcs_props)
@@ -460,7 +481,8 @@ def _spin_up(session: Session) -> None:
             s.fdm.run()
 
 
-def trimmed_session(trim_point: TrimPoint, *, aircraft: str | Aircraft | None = None) -> Session:
+def trimmed_session(trim_point: TrimPoint, *, aircraft: str | Aircraft | None = None,
+                    systems: Mapping[str, str] | None = None) -> Session:
     """A fresh session at a trim point, ready to fly from it.
 
     Same catalogue settings, FCS choice and dt as the trim; the trimmed controls (every
@@ -472,11 +494,13 @@ def trimmed_session(trim_point: TrimPoint, *, aircraft: str | Aircraft | None = 
     trim_point : TrimPoint
     aircraft : str or Aircraft, optional
         The catalogue entry; loaded by ``trim_point.aircraft`` when ``None``.
+    systems : mapping of str to str, optional
+        ``<system>`` XML to load with the model (see :func:`new_session`).
     """
     ac = load_aircraft(aircraft if aircraft is not None else trim_point.aircraft)
     base = set(ac.properties) | set(ac.fcs_properties(trim_point.fcs))
     extra = {k: v for k, v in trim_point.properties.items() if k not in base}
-    session = new_session(ac, fcs=trim_point.fcs, dt_s=trim_point.dt_s, extra_properties=extra)
+    session = new_session(ac, fcs=trim_point.fcs, dt_s=trim_point.dt_s, extra_properties=extra, systems=systems)
     place_at_trim(session, trim_point)
     return session
 

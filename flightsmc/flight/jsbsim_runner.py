@@ -13,15 +13,13 @@ samples the signals for the record once per controller period. The result is a
 from __future__ import annotations
 
 import math
-import tempfile
 import time
 from typing import Any
 
-import jsbsim
 import numpy as np
 
 from ..design import SMCDesign
-from ..errors import AircraftError, SimulationError
+from ..errors import SimulationError
 from ..ideal_model import IdealModel
 from .aircraft import Aircraft, load_aircraft
 from .closed_loop import (
@@ -35,16 +33,8 @@ from .closed_loop import (
     prepare_flight,
     switch_gust_on,
 )
-from .fdm import (
-    Session,
-    _check_properties,
-    _control_snapshot,
-    _quiet_jsbsim_logger,
-    _spin_up,
-    captured_output,
-    place_at_trim,
-)
-from .jsbsim_export import ExportedSystem, aircraft_root, system_xml
+from .fdm import Session, trimmed_session
+from .jsbsim_export import ExportedSystem, system_xml
 from .trim import TrimPoint
 
 __all__ = ["channel_of", "xml_session", "fly_jsbsim_xml"]
@@ -67,9 +57,8 @@ def channel_of(design: SMCDesign, aircraft: Aircraft) -> str:
 def xml_session(trim_point: TrimPoint, system: ExportedSystem, *, aircraft: str | Aircraft | None = None) -> Session:
     """A session at ``trim_point`` on a copy of the model that loads ``system`` (switched out).
 
-    The same steps as :func:`~flightsmc.flight.fdm.trimmed_session` (dt before ``load_model``,
-    output and input disabled, catalogue and trim settings, properties checked), on a JSBSim root
-    in a temporary directory kept alive by the session.
+    :func:`~flightsmc.flight.fdm.trimmed_session` with the system loaded through its
+    ``systems`` option (a copy of the model in a temporary JSBSim root);
     ``session.load_messages`` holds what JSBSim printed or logged while loading.
 
     Raises
@@ -77,51 +66,7 @@ def xml_session(trim_point: TrimPoint, system: ExportedSystem, *, aircraft: str 
     AircraftError
         If JSBSim cannot load the copy.
     """
-    import threading
-
-    from . import fdm as fdm_module
-
-    ac = load_aircraft(aircraft if aircraft is not None else trim_point.aircraft)
-    fcs_props = ac.fcs_properties(trim_point.fcs)
-    base = set(ac.properties) | set(fcs_props)
-    extra = {k: v for k, v in trim_point.properties.items() if k not in base}
-    root = tempfile.TemporaryDirectory(prefix="flightsmc-jsbsim-xml-")
-    aircraft_root(ac.model, {system.name: system.xml}, root.name)
-    _quiet_jsbsim_logger()
-    logger = fdm_module._LOGGERS.get(threading.get_ident())
-    n_logged = len(logger.lines) if logger is not None else 0
-    err = ""
-    with captured_output() as log:
-        fdm = jsbsim.FGFDMExec(root.name)
-        fdm.set_debug_level(0)
-        fdm.set_output_path(root.name)
-        fdm.set_dt(trim_point.dt_s)
-        try:
-            ok = fdm.load_model(ac.model)
-        except Exception as exc:  # jsbsim raises BaseError / RuntimeError on a bad model
-            ok, err = False, str(exc)
-        if ok:
-            fdm.disable_output()
-            fdm.disable_input()
-    messages = log.text + "".join(logger.lines[n_logged:] if logger is not None else [])
-    if not ok:
-        raise AircraftError(f"JSBSim cannot load {ac.model!r} with system {system.name!r} from {root.name} "
-                            f"({(err or messages).strip()[-300:] or 'no message'})")
-    session = Session(fdm=fdm, aircraft=ac, fcs=trim_point.fcs, dt_s=trim_point.dt_s)
-    session._scratch = root
-    session.load_messages = messages  # type: ignore[attr-defined]
-    _check_properties(session, ac)
-    settings = dict(ac.properties) | fcs_props | extra
-    for name, value in settings.items():
-        if name not in ac.properties and name not in fcs_props and not session.has(name):
-            raise AircraftError(f"JSBSim model {ac.model!r} has no property {name!r} (trim point properties)")
-        fdm[name] = value
-    session.properties = settings
-    session.initial_controls = _control_snapshot(session)
-    if ac.spinup is not None:
-        _spin_up(session)
-    place_at_trim(session, trim_point)
-    return session
+    return trimmed_session(trim_point, aircraft=aircraft, systems={system.name: system.xml})
 
 
 def _compile(getters: list, setters: list, run: Any, frames: int) -> tuple[Any, Any, Any, Any]:
