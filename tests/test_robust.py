@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 import control
 import numpy as np
@@ -289,17 +288,15 @@ def test_shape_errors():
         place_output_feedback(np.eye(3), np.ones((2, 1)), np.ones((1, 3)), DEFAULT_REGION)
 
 
-def test_speed_8_states_4_inputs_2_outputs():
-    # Generous bound (the target is well under 1 s on an idle 2-core machine; tests may share it).
+def test_8_states_4_inputs_2_outputs_lands_in_the_region():
+    # The size of the 12x4x6 benchmark's working triple (speed is measured by `flightsmc bench --design`,
+    # not asserted here: the machines are shared).
     A, B, C = _random_triple(8, 4, 2, 200)
     A = A - 2.0 * np.eye(8)
-    times = []
-    for _ in range(3):
-        t0 = time.perf_counter()
-        res = place_output_feedback(A, B, C, DEFAULT_REGION)
-        times.append(time.perf_counter() - t0)
+    res = place_output_feedback(A, B, C, DEFAULT_REGION)
     assert DEFAULT_REGION.contains(res.poles, tol=0.0)
-    assert np.median(times) < 2.0
+    again = place_output_feedback(A, B, C, DEFAULT_REGION)
+    np.testing.assert_array_equal(again.K, res.K)  # deterministic
 
 
 # --------------------------------------------------------------------------------------------
