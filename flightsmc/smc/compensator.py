@@ -52,7 +52,7 @@ from ..design import SMCDesign
 from ..errors import DesignError, RegionError, StructureError
 from ..robust import DEFAULT_REGION, PoleRegion, place_output_feedback, place_state_feedback, robustness_measures
 from ..triple import DesignTriple
-from .laws import StaticSMCLaw
+from .laws import StaticSMCLaw, check_matched_bound, reaching_k
 from .static import DEFAULT_MAX_POLE, StaticOptions, closed_loop_matrix, design_N
 
 __all__ = [
@@ -352,12 +352,8 @@ def _realise(cf: CanonicalForm, triple: DesignTriple, q: int, K_hat: np.ndarray,
     At, Bt, Ct = augmented_plant(A, B, C, H, D)
     Ft = np.hstack([F_c, F])
     FC_norm = float(np.linalg.norm(Ft @ Ct, 2))
-    k = FC_norm * float(np.linalg.norm(np.linalg.inv(Ft @ Ct @ Bt), 2))
-    if opts.K_g * k >= 1.0:
-        raise DesignError(
-            f"K_g={opts.K_g:g} violates the limit K_g < 1/k = {1.0 / k:.4g} of eq. 5.22 "
-            f"(k = ||F~C~|| ||(F~C~B~)^-1|| = {k:.4g}); lower K_g"
-        )
+    k = reaching_k(Ft @ Ct, Ft @ Ct @ Bt)
+    check_matched_bound(opts.K_g, k, equation="5.22", k_text="||F~C~|| ||(F~C~B~)^-1||")
     reach = design_N(At, Bt, Ct, Ft, alpha=opts.alpha, rho_N=opts.rho_N, max_pole=opts.max_pole)
     cl_poles = np.linalg.eigvals(closed_loop_matrix(At, Bt, Ct, Ft, reach["G_l"]))
     if not np.all(cl_poles.real < 0):
@@ -587,17 +583,7 @@ def runtime_law(triple: DesignTriple, matrices: Mapping[str, np.ndarray],
                 f"matrices.{name} must be {shape[0]}x{shape[1]} for this plant (m={m}, p={p}) and a "
                 f"compensator of order q={q}, got {M[name].shape[0]}x{M[name].shape[1]}"
             )
-    FCB = M["F"] @ triple.C @ triple.B
-    if np.linalg.matrix_rank(FCB) < m:
-        raise DesignError("FCB is singular for this plant: the design does not match the triple")
-    FCB_inv = np.linalg.inv(FCB)
-    Ft = np.hstack([M["F_c"], M["F"]])
     FtCt = np.hstack([M["F_c"], M["F"] @ triple.C])
-    FC_norm = float(np.linalg.norm(FtCt, 2))
-    law = StaticSMCLaw(
-        F=Ft, G_l=M["G_l"], FCB_inv=FCB_inv, FC_norm=FC_norm,
-        k=FC_norm * float(np.linalg.norm(FCB_inv, 2)),
-        K_f=float(gains.get("K_f", 0.0)), K_g=float(gains.get("K_g", 0.0)),
-        K_a=float(gains.get("K_a", 0.0)), delta=float(gains.get("delta", 0.01)),
-    )
+    law = StaticSMCLaw.from_surface(np.hstack([M["F_c"], M["F"]]), M["G_l"], FtCt, M["F"] @ triple.C @ triple.B,
+                                    gains, default_delta=0.01)
     return CompensatorSMCLaw(H=M["H"], D=M["D"], static=law)

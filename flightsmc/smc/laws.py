@@ -8,13 +8,16 @@ wraps a law for sampled use (zero-order hold) and owns its state.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
 
-__all__ = ["ControlLaw", "StaticSMCLaw", "Controller", "boundary_layer_unit", "matvec_source"]
+from ..errors import DesignError
+
+__all__ = ["ControlLaw", "StaticSMCLaw", "Controller", "boundary_layer_unit", "matvec_source", "reaching_k",
+           "check_matched_bound"]
 
 
 def matvec_source(M: np.ndarray, x: Sequence[str], out: str) -> list[str]:
@@ -24,6 +27,24 @@ def matvec_source(M: np.ndarray, x: Sequence[str], out: str) -> list[str]:
         terms = " + ".join(f"{float(a)!r} * {v}" for a, v in zip(row, x, strict=True)) or "0.0"
         lines.append(f"    {out}{i} = {terms}")
     return lines
+
+
+def reaching_k(FC: np.ndarray, FCB: np.ndarray) -> float:
+    """k = ‖FC‖ ‖(FCB)⁻¹‖ (below thesis eq. 4.80); ρ needs K_g < 1/k."""
+    return float(np.linalg.norm(FC, 2)) * float(np.linalg.norm(np.linalg.inv(FCB), 2))
+
+
+def check_matched_bound(K_g: float, k: float, *, equation: str, k_text: str = "||FC|| ||(FCB)^-1||") -> None:
+    """Refuse a matched-uncertainty bound K_g ≥ 1/k, for which ρ of ``equation`` has no positive value.
+
+    Raises
+    ------
+    DesignError
+        Naming the limit and k.
+    """
+    if K_g * k >= 1.0:
+        raise DesignError(f"K_g={K_g:g} violates the limit K_g < 1/k = {1.0 / k:.4g} of eq. {equation} "
+                          f"(k = {k_text} = {k:.4g}); lower K_g")
 
 
 def boundary_layer_unit(s: np.ndarray, delta: float) -> np.ndarray:
@@ -81,6 +102,26 @@ class StaticSMCLaw:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_FG", np.vstack([self.F, self.G_l]))
+
+    @classmethod
+    def from_surface(cls, F: np.ndarray, G_l: np.ndarray, FC: np.ndarray, FCB: np.ndarray,
+                     gains: Mapping[str, float], *, default_delta: float) -> StaticSMCLaw:
+        """The law for a surface s = F y with ‖FC‖ and FCB of the (possibly augmented) plant and a
+        design's ``gains`` (``K_f, K_g, K_a`` default 0, ``delta`` to ``default_delta``).
+
+        Raises
+        ------
+        DesignError
+            If FCB is singular: the matrices do not belong to this plant.
+        """
+        FCB = np.atleast_2d(np.asarray(FCB, dtype=float))
+        if np.linalg.matrix_rank(FCB) < FCB.shape[0]:
+            raise DesignError("FCB is singular for this plant: the design does not match the triple")
+        FCB_inv = np.linalg.inv(FCB)
+        FC_norm = float(np.linalg.norm(FC, 2))
+        return cls(F=F, G_l=G_l, FCB_inv=FCB_inv, FC_norm=FC_norm, k=reaching_k(FC, FCB),
+                   K_f=float(gains.get("K_f", 0.0)), K_g=float(gains.get("K_g", 0.0)),
+                   K_a=float(gains.get("K_a", 0.0)), delta=float(gains.get("delta", default_delta)))
 
     @property
     def m(self) -> int:

@@ -479,15 +479,7 @@ def runtime_law(triple: DesignTriple, matrices: Mapping[str, Any], gains: Mappin
                           f"{C_s.shape}, B_st {B_st.shape}, T_s {T_s.shape}, a {a.size}, g {g.size}, w2 {w2.size}")
     if triple.m != m or triple.p != p:
         raise DesignError(f"the design is for m={m}, p={p} but its triple has m={triple.m}, p={triple.p}")
-    FCB = F @ C_s @ B_st
-    if np.linalg.matrix_rank(FCB) < r:
-        raise DesignError("F C_s B_st is singular: the design's matrices do not belong together")
-    FCB_inv = np.linalg.inv(FCB)
-    FC_norm = float(np.linalg.norm(F @ C_s, 2))
-    k = FC_norm * float(np.linalg.norm(FCB_inv, 2))
-    vsc = StaticSMCLaw(F=F * w2, G_l=G_l * w2, FCB_inv=FCB_inv, FC_norm=FC_norm, k=k,
-                       K_f=float(gains.get("K_f", 0.0)), K_g=float(gains.get("K_g", 0.0)),
-                       K_a=float(gains.get("K_a", 0.0)), delta=float(gains.get("delta", 0.05)))
+    vsc = StaticSMCLaw.from_surface(F * w2, G_l * w2, F @ C_s, F @ C_s @ B_st, gains, default_delta=0.05)
     return ModelFollowingLaw(vsc=vsc, M=T_s[:, :r], a=a, g=g)
 
 

@@ -26,7 +26,7 @@ from ..design import SMCDesign
 from ..errors import DesignError, StructureError
 from ..robust import DEFAULT_REGION, PoleRegion, place_output_feedback, robustness_measures
 from ..triple import DesignTriple
-from .laws import StaticSMCLaw
+from .laws import StaticSMCLaw, check_matched_bound, reaching_k
 
 __all__ = [
     "StaticOptions",
@@ -323,14 +323,9 @@ def design_static(triple: DesignTriple, options: StaticOptions | None = None) ->
     F = cf.F(K, np.linalg.inv(cf.B2) if opts.F2 == "inverse_B2" else None)
     A11s = cf.sliding_matrix(K)
     sliding_poles = np.sort_complex(np.linalg.eigvals(A11s)) if A11s.size else np.zeros(0, complex)
-    FCB = F @ C @ B
     FC_norm = float(np.linalg.norm(F @ C, 2))
-    k = FC_norm * float(np.linalg.norm(np.linalg.inv(FCB), 2))
-    if opts.K_g * k >= 1.0:
-        raise DesignError(
-            f"K_g={opts.K_g:g} violates the limit K_g < 1/k = {1.0 / k:.4g} of eq. 4.80 "
-            f"(k = ||FC|| ||(FCB)^-1|| = {k:.4g}); lower K_g"
-        )
+    k = reaching_k(F @ C, F @ C @ B)
+    check_matched_bound(opts.K_g, k, equation="4.80")
     reach = design_N(A, B, C, F, alpha=opts.alpha, rho_N=opts.rho_N, max_pole=opts.max_pole,
                      min_rate=default_reach_rate(sliding_poles, opts))
     N, G_l = reach["N"], reach["G_l"]
@@ -384,14 +379,4 @@ def runtime_law(triple: DesignTriple, matrices: Mapping[str, np.ndarray],
             f"matrices.F and matrices.G_l must be {triple.m}x{triple.p} for this plant, got "
             f"{F.shape[0]}x{F.shape[1]} and {G_l.shape[0]}x{G_l.shape[1]}"
         )
-    FCB = F @ triple.C @ triple.B
-    if np.linalg.matrix_rank(FCB) < triple.m:
-        raise DesignError("FCB is singular for this plant: the design does not match the triple")
-    FCB_inv = np.linalg.inv(FCB)
-    FC_norm = float(np.linalg.norm(F @ triple.C, 2))
-    k = FC_norm * float(np.linalg.norm(FCB_inv, 2))
-    return StaticSMCLaw(
-        F=F, G_l=G_l, FCB_inv=FCB_inv, FC_norm=FC_norm, k=k,
-        K_f=float(gains.get("K_f", 0.0)), K_g=float(gains.get("K_g", 0.0)),
-        K_a=float(gains.get("K_a", 0.0)), delta=float(gains.get("delta", 0.01)),
-    )
+    return StaticSMCLaw.from_surface(F, G_l, F @ triple.C, F @ triple.C @ triple.B, gains, default_delta=0.01)
