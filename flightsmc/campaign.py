@@ -721,7 +721,8 @@ def reference_model(campaign: Campaign, tp: Any, ac: Any) -> dict[str, Any]:
         raise CampaignError(f"{campaign.source}: reference at {tp.flight_point.label}: {exc}") from None
     return {"flight_point": tp.flight_point.label, "states": list(triple.states), "inputs": list(triple.inputs),
             "outputs": list(model.outputs), "tracked": list(model.tracked),
-            **{k: np.asarray(getattr(model, k), dtype=float).tolist() for k in ("A_m", "B", "C", "L_x", "L_r")}}
+            **{k: np.asarray(getattr(model, k), dtype=float).tolist() for k in ("A_m", "B", "C", "L_x", "L_r")},
+            **({} if model.B_r is None else {"B_r": np.asarray(model.B_r, dtype=float).tolist()})}
 
 
 def load_reference(data: Mapping[str, Any]) -> Any:
@@ -729,7 +730,8 @@ def load_reference(data: Mapping[str, Any]) -> Any:
     from .ideal_model import IdealModel
 
     return IdealModel(**{k: np.array(data[k], dtype=float) for k in ("A_m", "B", "C", "L_x", "L_r")},
-                      tracked=tuple(data["tracked"]), outputs=tuple(data["outputs"]))
+                      tracked=tuple(data["tracked"]), outputs=tuple(data["outputs"]),
+                      B_r=np.array(data["B_r"], dtype=float) if "B_r" in data else None)
 
 
 def _design_at(campaign: Campaign, c: ControllerSpec, tp: Any, say: Any, made: dict | None = None) -> Any:

@@ -7,10 +7,12 @@ in each of heave velocity, pitch attitude, roll attitude and heading rate in tur
 
 Design (:mod:`flightsmc.smc.model_following`): Glover–McFarlane loop shaping of the scaled plant,
 W1 = diag(g_i (s + a_i)/s), W2 = diag(1, 1, 1, 1, 0.2, 0.2), observer-form controller as the
-ideal model with a prefilter; the error SMC on the shaped plant with T_s, the static surface with
-invariant-zero elimination and the control law of eq. 7.24–7.27. Heave velocity is scaled by
-2 ft/s (not the default 10) so that the H∞ design weighs heave errors against attitude errors of
-about 3 deg: with 10 ft/s the ideal model lets a yaw-rate step couple 0.5 of a 5 ft/s heave step.
+ideal model with a prefilter that holds steps despite the hover's slow zeros (the u-zero at
++0.008 rad/s: a held pitch attitude makes the aircraft accelerate, and it does); the error SMC on
+the shaped plant with T_s, the static surface with invariant-zero elimination and the control
+law of eq. 7.24–7.27. Heave velocity is scaled by 2 ft/s (not the default 10) so that the H∞
+design weighs heave errors against attitude errors of about 3 deg: with 10 ft/s the ideal model
+lets a yaw-rate step couple into heave far more.
 
 Per run: ``<point>_<demand>.rrd`` (plant against ideal model for the six outputs, the four switching
 functions, the four actuator demands against their limits) and the decoupling figures

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from flightsmc.analysis import invariant_zeros
 from flightsmc.design import SMCDesign
 from flightsmc.errors import DesignError
 from flightsmc.smc.model_following import (
@@ -70,12 +71,22 @@ def test_hover_design_structure(hover):
     assert any(z[0] > 0 for z in des.info["slow_unstable_zeros"])
     assert "right half plane" in des.info["warnings"][0]
     assert 1.0 <= des.gains["gamma_min"] < 4.0
-    # The ideal model in plant-input coordinates: A_m = A_aug + B_aug L_x (IdealModel's contract).
+    # The ideal model in plant-input coordinates: A_m = A_aug + B_aug L_x (IdealModel's contract) on
+    # the loop's states, followed by the holding prefilter's states.
     im = ideal_model_of(des)
-    assert np.allclose(des.triple.A + des.triple.B @ im.L_x, im.A_m, atol=1e-9)
-    assert im.A_m.shape[0] == des.triple.n == triple.n + triple.m
-    # Unit gain of the prefilter on the four controlled outputs (slow modes frozen).
+    n = des.triple.n
+    assert n == triple.n + triple.m
+    assert np.allclose(des.triple.A + des.triple.B @ im.L_x[:, :n], im.A_m[:n, :n], atol=1e-9)
+    assert np.allclose(im.A_m[n:, :n], 0.0)
     assert im.tracked == ("hdot", "theta", "phi", "psidot")
+    # The prefilter carries the slow zeros of the plant's four controlled channels, computed here
+    # from the plant itself (the W1 zeros at -a_i are fast and stay out).
+    idx = triple.index("outputs", list(im.tracked))
+    plant_zeros = invariant_zeros(triple.A, triple.B, triple.C[idx])
+    slow = np.sort_complex(plant_zeros[np.abs(plant_zeros) < 0.05])
+    held = np.sort_complex(np.linalg.eigvals(im.A_m[n:, n:]))
+    assert held.size == slow.size == 2
+    assert np.allclose(held, slow, rtol=1e-6, atol=1e-9)
 
 
 @pytest.mark.jsbsim
@@ -89,6 +100,8 @@ def test_design_json_round_trip(hover):
     y, xc = 0.01 * rng.standard_normal(6), 0.01 * rng.standard_normal(4)
     assert np.allclose(law0.u(y, xc), law1.u(y, xc))
     assert np.allclose(ideal_model_of(back).L_r, ideal_model_of(des).L_r)
+    assert np.allclose(ideal_model_of(back).A_m, ideal_model_of(des).A_m)
+    assert np.allclose(ideal_model_of(back).reference_input, ideal_model_of(des).reference_input)
 
 
 @pytest.mark.jsbsim
@@ -101,27 +114,49 @@ def test_bad_weights_are_refused(hover):
 
 
 @pytest.mark.jsbsim
-@pytest.mark.parametrize("demand", ["hdot", "phi", "psidot"])
+@pytest.mark.parametrize("demand", ["hdot", "theta", "phi", "psidot"])
 def test_hover_step_tracked_and_decoupled(hover, demand):
+    # Issue acceptance at hover over the scenario's 30 s: steady-state error < 5 % of the step,
+    # cross-coupling < 20 %, no actuator position limit.
     _, des, tp = hover
     sc = _scenario()
-    run = sc.fly_demand(des, tp, demand, duration_s=12.0)
+    run = sc.fly_demand(des, tp, demand, duration_s=30.0)
     row = sc.run_row(run, demand, Path("unused.rrd"))
     assert row["stable"], row["end_reason"]
     assert row["steady_state_error_fraction"] < 0.05
+    assert row["model_steady_state_error_fraction"] < 0.01
     assert row["cross_coupling_fraction"] < 0.20
     assert not row["position_limit_hit"]
 
 
 @pytest.mark.jsbsim
-def test_hover_pitch_follows_the_model_which_the_u_zero_limits(hover):
-    # Pitch attitude at hover: the plant follows the ideal model closely, but the ideal model itself
-    # cannot hold a pitch step (right-half-plane u-zero at +0.008 rad/s, an interpolation limit of
-    # any stable LTI loop): documented limitation, asserted as such.
+def test_hover_pitch_hold_accelerates_the_aircraft_as_physics_requires(hover):
+    # A pitch attitude held at hover tilts the thrust: the aircraft accelerates backwards at about
+    # g sin(theta) less drag (the drift the holding prefilter lets the u-zero dynamics make).
     _, des, tp = hover
     sc = _scenario()
-    run = sc.fly_demand(des, tp, "theta", duration_s=12.0)
-    row = sc.run_row(run, "theta", Path("unused.rrd"))
-    assert row["stable"] and not row["position_limit_hit"]
-    assert row["following_error_fraction"] < 0.05
-    assert row["model_steady_state_error_fraction"] > 0.05
+    run = sc.fly_demand(des, tp, "theta", duration_s=30.0)
+    x = run.position_ft[:, 0]
+    k, k1 = np.searchsorted(run.t, 29.0), np.searchsorted(run.t, 30.0) - 1
+    speed = (x[k1] - x[k]) / (run.t[k1] - run.t[k])
+    expected = -32.174 * np.sin(sc.STEPS["theta"]) * (0.5 * (run.t[k1] + run.t[k]) - sc.STEP_AT_S)
+    assert 0.6 < speed / expected < 1.05
+
+
+@pytest.mark.jsbsim
+def test_without_the_holding_prefilter_the_u_zero_defeats_a_pitch_hold(hover):
+    # The constant (quasi-steady) prefilter: the ideal model itself lets the pitch step decay, the
+    # interpolation limit of a stable LTI loop with the +0.008 rad/s zero (see test_ideal_model).
+    from dataclasses import replace
+
+    from flightsmc.flight.closed_loop import Command, ideal_trajectory
+
+    triple, _, _ = hover
+    sc = _scenario()
+    des = design_model_following(triple, replace(sc.OPTIONS, hold_slow_zeros=False))
+    model = ideal_model_of(des)
+    assert model.A_m.shape[0] == des.triple.n
+    dt, n = 1.0 / 60.0, 1800
+    _, Y, _ = ideal_trajectory(model, [Command("theta", "step", 1.0, start_s=0.0)], dt, n, triple.p, triple.m)
+    i = triple.outputs.index("theta")
+    assert abs(Y[-1, i] - 1.0) > 0.2

@@ -9,6 +9,13 @@ Design (:func:`design_model_following`):
    γ_o (eq. 7.16) and, for γ = 1.1 γ_o, the observer-form controller u_s = K_s x̂ (eq. 7.18). With
    a perfect model the observer state is the model state, so the ideal model is
    x_m' = (A_s + B_s K_s) x_m + B_s L_r r, L_r the prefilter for unit gain on the m controlled outputs.
+   When the controlled channels have zeros slower than ``slow_modes`` (the hovering ah1s: +0.008 and
+   -2.3e-4 rad/s), a constant L_r cannot hold a step within a run: the loop's steady state hides
+   behind closed-loop poles paired with those zeros (-0.0085, -1.9e-4) and, for the right-half-plane
+   one, any stable LTI model must undershoot. The prefilter then carries the zeros' own modes
+   (:func:`~flightsmc.ideal_model.holding_prefilter`): the controlled outputs hold the demand
+   while the zero dynamics drift as the aircraft does (a held pitch attitude at hover accelerates
+   it: about 50 ft/s backwards after 30 s of a 3 deg step).
 2. **Error system** (§7.3.1, eq. 7.3 on the shaped plant): e = x_m - x_s, ė = A_s e + B_s u_e,
    e_y = C_s e, u_e = u_s,m - u_s.
 3. **Input transformation** (eq. 7.19–7.21): the SVD C_s B_s = U Σ Vᵀ gives T_s = V (T_s = I when
@@ -51,7 +58,7 @@ import scipy.linalg as sla
 from ..analysis import ZERO_TOL, analyze, complex_pairs, invariant_zeros
 from ..design import SMCDesign
 from ..errors import DesignError, StructureError
-from ..ideal_model import IdealModel, unit_scale
+from ..ideal_model import HoldingPrefilter, IdealModel, holding_prefilter, unit_scale
 from ..robust import PoleRegion, robustness_measures
 from ..triple import DesignTriple
 from .laws import StaticSMCLaw
@@ -80,9 +87,11 @@ __all__ = [
 ]
 
 #: Crossover [rad/s] of each pilot loop (heave, pitch, roll, yaw) set by the alignment gains. The
-#: pitch loop is slower: at hover its shaped plant has the u-zero near the origin and a faster
-#: loop drives γ_o above 4 (12.7 at 1 rad/s on the ah1s).
-DEFAULT_CROSSOVER = (1.0, 0.5, 1.0, 1.0)
+#: attitude loops are slower: at hover the pitch loop's shaped plant has the u-zero near the origin
+#: and a faster loop drives γ_o above 4 (3.65 at 0.6, 12.7 at 1 rad/s on the ah1s); the roll loop
+#: is given the same crossover because the rotor couples the two attitudes and equal bandwidths
+#: keep the ideal model's pitch-to-roll coupling down (0.13 at 0.5/0.5 rad/s, 0.35 at 0.5/1).
+DEFAULT_CROSSOVER = (1.0, 0.5, 0.5, 1.0)
 #: Region of the assignable sliding poles (the thesis places them at -3, -3.5).
 DEFAULT_REGION_MF = PoleRegion(re_max=-2.0, abs_max=8.0)
 
@@ -109,8 +118,13 @@ class ModelFollowingOptions:
     gamma_factor : float
         γ / γ_o of the loop-shaping controller.
     slow_modes : float
-        Ideal-model modes slower than this [rad/s] are frozen when the prefilter's gain is taken
-        (:func:`quasi_steady_gain`); 0 gives the D.C. prefilter of §7.3.1.
+        Ideal-model modes and zeros slower than this [rad/s] are slow: with ``hold_slow_zeros`` and
+        slow zeros in the controlled channels, the prefilter carries their modes
+        (:func:`~flightsmc.ideal_model.holding_prefilter`) so a step is held and no slow mode is
+        excited; otherwise the slow modes are frozen when the prefilter's gain is taken
+        (:func:`quasi_steady_gain`). 0 gives the D.C. prefilter of §7.3.1.
+    hold_slow_zeros : bool
+        Use the holding prefilter when the controlled channels have slow zeros (default).
     zero_margin, zero_shift : float
         Error-triple zeros with 0 ≤ Re z < zero_margin are accepted (see the module notes); the
         static design then runs on A_s - σI, σ = max Re z + zero_shift.
@@ -132,6 +146,7 @@ class ModelFollowingOptions:
     input_scale: Mapping[str, float] | None = None
     gamma_factor: float = 1.1
     slow_modes: float = 0.05
+    hold_slow_zeros: bool = True
     zero_margin: float = 0.02
     zero_shift: float = 0.01
     boundary_gain: float | None = 4.0
@@ -270,8 +285,15 @@ def design_model_following(triple: DesignTriple, options: ModelFollowingOptions 
     if not np.all(poles_m.real < 0):
         raise DesignError(f"internal check failed: the loop-shaping ideal model is not stable (poles {poles_m})")
     C_m = np.hstack([C, np.zeros((p, m))])
-    dc = quasi_steady_gain(A_m, B_s, C_m[idx], slow=opts.slow_modes)
-    L_r_s = prefilter_from_gain(dc)
+    hold = None
+    if opts.hold_slow_zeros and opts.slow_modes > 0:
+        hold = holding_prefilter(A_m, B_s, C_m[idx], slow=opts.slow_modes)
+        if hold.k == 0:
+            hold = None
+    if hold is None:
+        L_r_s = prefilter_from_gain(quasi_steady_gain(A_m, B_s, C_m[idx], slow=opts.slow_modes))
+    else:
+        L_r_s = hold.D
     # Ideal model in plant-input coordinates (see the module notes).
     A_aug = np.block([[A, np.zeros((n, m))], [np.zeros((m, n)), -np.diag(a)]])
     B_aug = np.vstack([B, np.diag(1.0 / g)])
@@ -359,6 +381,14 @@ def design_model_following(triple: DesignTriple, options: ModelFollowingOptions 
         "T_s": T_s, "B_st": B_st, "F": F, "G_l": G_l, "N": N, "K": K_cf,
         "a": np.atleast_2d(a), "g": np.atleast_2d(g), "w2": np.atleast_2d(w2e),
     }
+    if hold is not None:
+        matrices.update({"Z_r": hold.Z, "B_zr": hold.B_z, "C_zr": hold.C_z})
+        info["holding_prefilter"] = {
+            "zeros": complex_pairs(hold.zeros), "slow_poles": complex_pairs(hold.slow_poles),
+            "growth_30s": hold.growth(30.0)}
+        warnings.append(
+            f"the controlled channels have slow zero(s) {_fmt(list(hold.zeros))}: the prefilter carries their modes "
+            f"so steps are held (zero dynamics grow x{hold.growth(30.0):.2f} over 30 s, the plant's own drift)")
     return SMCDesign(method="model_following", triple=aug, analysis=an.to_dict(), matrices=matrices,
                      gains=gains, sliding_poles=sliding, robustness=measures, info=info)
 
@@ -399,14 +429,23 @@ def ideal_model_of(design: SMCDesign) -> IdealModel:
     """The design's ideal model for :func:`~flightsmc.flight.closed_loop.fly` (plant-input coordinates).
 
     x_m' = A_m x_m + B_m L_r r, y_m = C_m x_m, U_ff = L_x x_m + L_r r with A_m = A_s + B_s K_s
-    (eq. 7.18 with x̂ = x_m); n_m = n + m, the size of the design's triple.
+    (eq. 7.18 with x̂ = x_m); n_m = n + m, the size of the design's triple, plus the holding
+    prefilter's states when the design has one (``Z_r``: :func:`~flightsmc.ideal_model.holding_prefilter`).
     """
     if design.method != "model_following":
         raise DesignError(f"ideal_model_of needs a model_following design, got method {design.method!r}")
     M = design.matrices
-    return IdealModel(A_m=np.asarray(M["A_m"]), B=np.asarray(M["B_m"]), C=np.asarray(M["C_m"]),
-                      L_x=np.asarray(M["L_x"]), L_r=np.asarray(M["L_r"]),
-                      tracked=tuple(design.info["tracked"]), outputs=tuple(design.triple.outputs))
+    model = IdealModel(A_m=np.asarray(M["A_m"]), B=np.asarray(M["B_m"]), C=np.asarray(M["C_m"]),
+                       L_x=np.asarray(M["L_x"]), L_r=np.asarray(M["L_r"]),
+                       tracked=tuple(design.info["tracked"]), outputs=tuple(design.triple.outputs))
+    if "Z_r" not in M:
+        return model
+    g = np.asarray(M["g"]).ravel()
+    Z = np.atleast_2d(np.asarray(M["Z_r"], float))
+    pf = HoldingPrefilter(D=np.asarray(M["L_r"]) / g[:, None], Z=Z, B_z=np.asarray(M["B_zr"], float),
+                          C_z=np.asarray(M["C_zr"], float), zeros=np.linalg.eigvals(Z),
+                          slow_poles=np.zeros(0, dtype=complex))
+    return model.with_prefilter(pf, input_map=np.diag(g))
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,90 @@
+"""The holding prefilter of the ideal model (slow invariant zeros, thesis §7.3.1 prefilter)."""
+
+import numpy as np
+import pytest
+from scipy.integrate import trapezoid
+
+from flightsmc.errors import DesignError
+from flightsmc.ideal_model import IdealModel, holding_prefilter
+
+Z_RHP = 0.01  # rad/s: a slow right-half-plane zero, like the hovering helicopter's u-zero
+
+
+def _loop(z: float = Z_RHP) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """G(s) = (z - s)/(z (s + 1)²) under u = k_i ξ - k_p y, ξ' = v - y: the reference v enters the integrator.
+
+    States [x1, x2, ξ] with x1' = x2, x2' = -x1 - 2 x2 + u and y = x1 - x2/z.
+    """
+    k_p, k_i = 0.0, 0.5 * z  # the integral gain a slow RHP zero allows
+    A = np.array([[0.0, 1.0], [-1.0, -2.0]])
+    B = np.array([[0.0], [1.0]])
+    C = np.array([[1.0, -1.0 / z]])
+    A_m = np.block([[A - k_p * B @ C, k_i * B], [-C, np.zeros((1, 1))]])
+    B_v = np.array([[0.0], [0.0], [1.0]])
+    C_m = np.hstack([C, np.zeros((1, 1))])
+    return A_m, B_v, C_m
+
+
+def _step(model: IdealModel, t_end: float, dt: float = 0.05) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    Phi, Gamma = model.discretise(dt)
+    n = int(round(t_end / dt))
+    X = np.zeros((n + 1, model.A_m.shape[0]))
+    for k in range(n):
+        X[k + 1] = Phi @ X[k] + Gamma[:, 0]
+    return np.arange(n + 1) * dt, X @ model.C.T[:, 0], X
+
+
+def _model(A_m, B_v, C_m, pf=None) -> IdealModel:
+    L_r = np.linalg.inv(C_m @ np.linalg.solve(-A_m, B_v)) if pf is None else pf.D
+    base = IdealModel(A_m=A_m, B=B_v, C=C_m, L_x=np.zeros((1, A_m.shape[0])), L_r=L_r, tracked=("y",),
+                      outputs=("y",))
+    return base if pf is None else base.with_prefilter(pf)
+
+
+def test_constant_prefilter_obeys_the_interpolation_constraint():
+    # With a RHP zero z every stable LTI loop has Y(z) = T(z)/z = 0 for a unit step, i.e.
+    # ∫ e^{-zt} y dt = 0 (Skogestad & Postlethwaite, Multivariable Feedback Control, §5.6/§6.5):
+    # a D.C. prefilter reaches y = 1 only after undershooting below zero.
+    A_m, B_v, C_m = _loop()
+    assert np.all(np.linalg.eigvals(A_m).real < 0)
+    t, y, _ = _step(_model(A_m, B_v, C_m), 3000.0)
+    integral = trapezoid(np.exp(-Z_RHP * t) * y, t)
+    assert abs(integral) < 1e-2 * trapezoid(np.exp(-Z_RHP * t), t)
+    assert y.min() < -0.05
+
+
+def test_holding_prefilter_holds_a_step_over_the_zero_drift():
+    A_m, B_v, C_m = _loop()
+    pf = holding_prefilter(A_m, B_v, C_m, slow=0.05)
+    # It carries exactly the slow zero of G (the integrator's pole is not a zero).
+    assert pf.k == 1 and pf.zeros[0] == pytest.approx(Z_RHP, rel=1e-9)
+    assert np.linalg.eigvals(pf.Z)[0] == pytest.approx(Z_RHP, rel=1e-9)
+    model = _model(A_m, B_v, C_m, pf)
+    t, y, X = _step(model, 300.0)
+    late = t >= 60.0
+    # Held within 1 % from 60 s to 300 s (the constant prefilter is below 0.7 there or worse).
+    assert np.max(np.abs(y[late] - 1.0)) < 1e-2
+    _, y_dc, _ = _step(_model(A_m, B_v, C_m), 300.0)
+    assert np.max(np.abs(y_dc[late] - 1.0)) > 0.3
+    # What holding costs: the plant state drifts along the zero's mode, as e^{zt}.
+    # (the constant part of the state cancels in a difference over 1 s).
+    k100, k300, k = np.searchsorted(t, 100.0), np.searchsorted(t, 300.0), 20
+    growth = (X[k300, 0] - X[k300 - k, 0]) / (X[k100, 0] - X[k100 - k, 0])
+    assert growth == pytest.approx(np.exp(Z_RHP * 200.0), rel=1e-2)
+
+
+def test_holding_prefilter_without_slow_zeros_is_the_dc_prefilter():
+    A_m = np.array([[-1.0, 0.0], [0.0, -2.0]])
+    B = np.array([[1.0], [1.0]])
+    C = np.array([[1.0, 1.0]])  # zero at -1.5: not slow
+    pf = holding_prefilter(A_m, B, C, slow=0.05)
+    assert pf.k == 0
+    assert pf.D[0, 0] == pytest.approx(1.0 / 1.5)
+
+
+def test_holding_prefilter_refuses_bad_models():
+    A_m, B_v, C_m = _loop()
+    with pytest.raises(DesignError, match="as many controlled outputs as model inputs"):
+        holding_prefilter(A_m, np.hstack([B_v, B_v]), C_m, slow=0.05)
+    with pytest.raises(DesignError, match="not stable"):
+        holding_prefilter(-A_m, B_v, C_m, slow=0.05)
