@@ -104,6 +104,9 @@ def _cmd_design(args: argparse.Namespace) -> int:
         print("robustness of the sliding matrix: " + "  ".join(f"{k}={v:.4g}" for k, v in rob.items()))
     if "lambda_max_L" in design.info:
         print(f"lambda_max(L(N)) = {design.info['lambda_max_L']:.4g}   ||N|| = {design.info['N_norm']:.4g}")
+        if design.info.get("L_obstruction", 0.0) > 1e-9:
+            print(f"  no N gives L(N) <= 0 here: F C A does not vanish on ker C "
+                  f"(relative size {design.info['L_obstruction']:.3g}, eq. 4.81); N trades lambda_max against ||N||")
     if design.info.get("closed_loop_poles"):
         cl = max(abs(complex(*p)) for p in design.info["closed_loop_poles"])
         print(f"fastest closed-loop pole |lambda| = {cl:.4g} rad/s")

@@ -90,6 +90,30 @@ def test_hover_design_structure(hover):
 
 
 @pytest.mark.jsbsim
+def test_hover_reaching_condition_has_no_N_and_no_F(hover):
+    # §7.5 reports λmax(L(N)) = 3e-19. On the shaped error triple, the W1 states lie in ker C_s
+    # and drive the outputs (C_s B_s has rank 4), so C_s A_s has rank 4 > p - m = 2 on ker C_s:
+    # no surface F (m = 4 rows) can annihilate it, hence no N gives L(N) ≤ 0 (see
+    # static.reaching_obstruction). The design reports λmax > 0 with the obstruction.
+    import scipy.linalg as sla
+
+    from flightsmc.smc.static import reachability_matrix
+
+    _, des, _ = hover
+    M = des.matrices
+    F, C, A = (np.asarray(M[k]) for k in ("F", "C_s", "A_s"))
+    V = sla.null_space(C)
+    assert np.linalg.matrix_rank(C @ A @ V, tol=1e-9 * np.linalg.norm(C @ A)) == 4 > C.shape[0] - F.shape[0]
+    assert des.info["L_obstruction"] > 1e-3  # relative to ‖F C_s A_s‖; round-off is 1e-15
+    assert des.info["lambda_max_L"] > 0
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        N = 10.0 ** rng.uniform(-2, 2) * rng.standard_normal(np.asarray(M["N"]).shape)
+        L = reachability_matrix(F, C, A, N, des.gains["alpha"])
+        assert np.linalg.eigvalsh(0.5 * (L + L.T))[-1] > 0
+
+
+@pytest.mark.jsbsim
 def test_design_json_round_trip(hover):
     _, des, _ = hover
     back = SMCDesign.from_dict(json.loads(json.dumps(des.to_dict())))

@@ -181,3 +181,35 @@ def test_design_json_round_trip(design_492, tmp_path):
     y = np.array([0.3, -0.2, 0.1])
     np.testing.assert_allclose(back.controller().u(y), design_492.controller().u(y), rtol=1e-12)
     np.testing.assert_allclose(back.sliding_poles, design_492.sliding_poles)
+
+
+def test_reaching_condition_is_unattainable_on_492_for_any_N():
+    # Eq. 4.81 asks λmax(L(N)) ≤ 0. For x in ker C, L(N)x = (FC)ᵀFCAx whatever N is, so unless FCA
+    # vanishes on ker C some direction makes the quadratic form positive (reaching_obstruction).
+    # In §4.9.2 it does not vanish for the thesis-like surface: the thesis's printed N (Step 5,
+    # "chosen to satisfy (4.81)") and every other N leave λmax > 0 — the definition wins.
+    from flightsmc.smc.static import reaching_obstruction
+
+    t = thesis_triple("thesis-4.9.2")
+    d = design_static(t, StaticOptions(region=PoleRegion(re_max=-3.0, abs_max=3.5)))
+    F = d.matrices["F"]
+    obstruction = reaching_obstruction(F, t.C, t.A)
+    assert obstruction > 0.1
+    assert d.info["L_obstruction"] == pytest.approx(obstruction)
+    N_thesis = np.array([[0.1, 0, 0], [0.4848, 0.2018, 13.3649], [18.6242, 6.3225, 5.6101],
+                         [6.6810, 2.1858, 15.2017]])
+    rng = np.random.default_rng(0)
+    for N in [N_thesis, d.matrices["N"]] + [10.0 ** rng.uniform(-1, 2) * rng.standard_normal((4, 3))
+                                           for _ in range(200)]:
+        L = reachability_matrix(F, t.C, t.A, N, 0.0)
+        assert np.linalg.eigvalsh(0.5 * (L + L.T))[-1] > 0
+
+
+def test_reaching_condition_is_met_when_the_outputs_span_the_state():
+    from flightsmc.smc.static import reaching_obstruction
+
+    t = random_triple(4, 2, 4, seed=1)
+    d = design_static(t)
+    assert reaching_obstruction(d.matrices["F"], t.C, t.A) == 0.0
+    L = reachability_matrix(d.matrices["F"], t.C, t.A, d.matrices["N"], d.gains["alpha"])
+    assert np.linalg.eigvalsh(0.5 * (L + L.T))[-1] <= 1e-9 * np.linalg.norm(L)

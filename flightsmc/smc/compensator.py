@@ -483,6 +483,7 @@ def design_compensator(triple: DesignTriple, options: CompensatorOptions | None 
         "robustness_open_loop": robustness_measures(A).to_dict(),
         "robustness_open_loop_augmented": robustness_measures(At).to_dict(),
         "lambda_max_L": reach["lambda_max_L"],
+        "L_obstruction": reach["L_obstruction"],
         "N_norm": reach["N_norm"],
         "N_gamma": reach["gamma"],
         "rho_N": opts.rho_N,

@@ -23,7 +23,10 @@ Design (:func:`design_model_following`):
    is (A_s, B_st, C_s) (eq. 7.22).
 4. **Switching surface and N** (§7.4–7.5): :func:`~flightsmc.smc.static.design_static` on the
    error triple — canonical form with invariant-zero elimination, robust output feedback on the
-   working triple, F = F2 [K I] T_oᵀ, N with λmax(L(N)) ≤ 0 traded against ‖N‖.
+   working triple, F = F2 [K I] T_oᵀ, N with λmax(L(N)) traded against ‖N‖ (eq. C.8). L(N) ≤ 0
+   (§7.5, eq. 4.81 on the shaped plant) is out of reach for every N and F here: the W1 states
+   lie in ker C_s and drive the outputs, so F C_s A_s cannot vanish on ker C_s (``info["L_obstruction"]``, see
+   :func:`~flightsmc.smc.static.reaching_obstruction`); the thesis's 3e-19 is not reproducible.
 5. **Control law** (eq. 7.24–7.27): u_vsc = -(F C_s B_st)⁻¹ [G_l e_y + ρ s/(‖s‖ + δ)],
    ρ = (k K_g ‖G_l e_y‖ + K_a ‖F C_s‖)/(1 - k K_g).
 
@@ -363,6 +366,7 @@ def design_model_following(triple: DesignTriple, options: ModelFollowingOptions 
         "warnings": warnings,
         "closed_loop_poles": complex_pairs(np.sort_complex(cl)),
         "lambda_max_L": lam_L,
+        "L_obstruction": sd.info["L_obstruction"],
         "static": dict(sd.info),
         "plant_analysis": _analysis_dict(triple),
         "K_surface": K_cf,

@@ -18,6 +18,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg as sla
 import scipy.optimize as so
 
 from ..analysis import analyze, complex_pairs, require_regular_form_assumptions
@@ -107,6 +108,23 @@ def reachability_matrix(F: np.ndarray, C: np.ndarray, A: np.ndarray, N: np.ndarr
     return FC.T @ (FC @ A @ (np.eye(n) - N @ C) - 0.5 * alpha * FC)
 
 
+def reaching_obstruction(F: np.ndarray, C: np.ndarray, A: np.ndarray) -> float:
+    """‖FCA V‖ / ‖FCA‖ with V an orthonormal basis of ker C: 0 iff L(N) ≤ 0 (eq. 4.81) is attainable.
+
+    For x ∈ ker C, xᵀL(N)x = 0 and L(N)x = (FC)ᵀFCA x whatever N is, so a direction y with
+    FCy = FCAx gives (x + εy)ᵀL(N)(x + εy) = ε‖FCAx‖² + O(ε²) > 0: λmax(L(N)) ≤ 0 for some N
+    requires FCA to vanish on ker C. Conversely, when it does (FCA = XC) and FCA has full row
+    rank, N with FCA N = X - (α/2 + c)F for any c ≥ 0 makes FCA(I - NC) - (α/2)FC = -c FC and
+    L(N) = -c (FC)ᵀFC ≤ 0. A positive value is a property of the triple and surface, not of N.
+    """
+    V = sla.null_space(C)
+    W = F @ C @ A
+    scale = float(np.linalg.norm(W, 2))
+    if V.size == 0 or scale == 0.0:
+        return 0.0
+    return float(np.linalg.norm(W @ V, 2)) / scale
+
+
 def _lambda_max_sym(L: np.ndarray) -> float:
     return float(np.linalg.eigvalsh(0.5 * (L + L.T))[-1])
 
@@ -134,7 +152,8 @@ def design_N(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarray, *, alph
     Returns
     -------
     dict
-        ``N``, ``G_l``, ``beta``, ``gamma``, ``lambda_max_L``, ``N_norm``, ``closed_loop_poles``, ``J``.
+        ``N``, ``G_l``, ``beta``, ``gamma``, ``lambda_max_L``, ``N_norm``, ``closed_loop_poles``, ``J``,
+        ``L_obstruction`` (:func:`reaching_obstruction`: > 0 means no N at all gives L(N) ≤ 0).
     """
     n, p = A.shape[0], C.shape[0]
     FC = F @ C
@@ -193,6 +212,7 @@ def design_N(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarray, *, alph
             best = evaluate(beta * N0 + np.exp(res.x) * N1)
             best["gamma"], best["beta"] = float(np.exp(res.x)), beta
     best.pop("feasible")
+    best["L_obstruction"] = reaching_obstruction(F, C, A)
     return best
 
 
@@ -347,6 +367,7 @@ def design_static(triple: DesignTriple, options: StaticOptions | None = None) ->
         "robustness_working": None if working is None else working.to_dict(),
         "robustness_open_loop": robustness_measures(A).to_dict(),
         "lambda_max_L": reach["lambda_max_L"],
+        "L_obstruction": reach["L_obstruction"],
         "N_norm": reach["N_norm"],
         "N_gamma": reach["gamma"],
         "N_beta": reach["beta"],
