@@ -95,6 +95,21 @@ class IdealModel:
         E = sla.expm(M * dt)
         return E[:n, :n], E[:n, n:]
 
+    def with_command_lag(self, tau_s: float) -> IdealModel:
+        """This model seeing the demand through 1/(τ s + 1): r_f' = (r - r_f)/τ, state [x_m; r_f].
+
+        A step then makes the feedforward U_ff = L_x x_m + L_r r_f ramp instead of jump, so a
+        demand does not by itself run the actuators into their rate limits.
+        """
+        if not tau_s > 0:
+            raise DesignError(f"command lag: expected a time constant > 0 s, got {tau_s!r}")
+        n, q = self.A_m.shape[0], self.L_r.shape[1]
+        A = np.block([[self.A_m, self.reference_input], [np.zeros((q, n)), -np.eye(q) / tau_s]])
+        return IdealModel(A_m=A, B=np.vstack([self.B, np.zeros((q, self.B.shape[1]))]),
+                          C=np.hstack([self.C, np.zeros((self.C.shape[0], q))]),
+                          L_x=np.hstack([self.L_x, self.L_r]), L_r=np.zeros_like(self.L_r), tracked=self.tracked,
+                          outputs=self.outputs, B_r=np.vstack([np.zeros((n, q)), np.eye(q) / tau_s]))
+
     def with_prefilter(self, pf: HoldingPrefilter, *, input_map: np.ndarray | None = None) -> IdealModel:
         """This model with the prefilter v = D r + C_z ζ, ζ' = Z ζ + B_z r in place of L_r r.
 

@@ -88,3 +88,27 @@ def test_holding_prefilter_refuses_bad_models():
         holding_prefilter(A_m, np.hstack([B_v, B_v]), C_m, slow=0.05)
     with pytest.raises(DesignError, match="not stable"):
         holding_prefilter(-A_m, B_v, C_m, slow=0.05)
+
+
+def test_command_lag_turns_the_feedforward_jump_into_a_ramp():
+    A_m = np.array([[-1.0, 0.0], [0.0, -2.0]])  # a plain stable model, zero at -1.5
+    B, C = np.array([[1.0], [1.0]]), np.array([[1.0, 1.0]])
+    base = IdealModel(A_m=A_m, B=B, C=C, L_x=np.ones((1, 2)), L_r=np.array([[1.0 / 1.5]]), tracked=("y",),
+                      outputs=("y",))
+    tau, dt = 0.1, 0.01
+    lagged = base.with_command_lag(tau)
+    assert lagged.A_m.shape == (3, 3)
+    Phi, Gamma = lagged.discretise(dt)
+    X = [np.zeros(3)]
+    for _ in range(2000):
+        X.append(Phi @ X[-1] + Gamma[:, 0])
+    X = np.array(X)
+    u_ff = X @ lagged.L_x.T[:, 0] + lagged.L_r[0, 0]
+    # The un-lagged model's feedforward jumps by L_r at once; the lagged one by L_r dt/τ at most.
+    assert abs(u_ff[1] - u_ff[0]) <= abs(base.L_r[0, 0]) * dt / tau * 1.01
+    # Long after τ both models give the same output (to the lag's first-order effect).
+    t, y, _ = _step(base, 20.0, dt=dt)
+    y_lag = X[: t.size] @ lagged.C.T[:, 0]
+    assert np.max(np.abs(y_lag[t >= 10.0] - y[t >= 10.0])) < 1e-3
+    with pytest.raises(DesignError, match="time constant > 0"):
+        base.with_command_lag(0.0)

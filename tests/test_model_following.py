@@ -84,7 +84,11 @@ def test_hover_design_structure(hover):
     idx = triple.index("outputs", list(im.tracked))
     plant_zeros = invariant_zeros(triple.A, triple.B, triple.C[idx])
     slow = np.sort_complex(plant_zeros[np.abs(plant_zeros) < 0.05])
-    held = np.sort_complex(np.linalg.eigvals(im.A_m[n:, n:]))
+    held = np.sort_complex(np.linalg.eigvals(np.asarray(des.matrices["Z_r"])))
+    # Then the command lag: one 1/(τ s + 1) per demand, the last m states.
+    assert im.A_m.shape[0] == n + held.size + triple.m
+    tau = des.gains["command_lag_s"]
+    assert np.allclose(np.diag(im.A_m[-triple.m:, -triple.m:]), -1.0 / tau)
     assert held.size == slow.size == 2
     assert np.allclose(held, slow, rtol=1e-6, atol=1e-9)
 
@@ -151,6 +155,7 @@ def test_hover_step_tracked_and_decoupled(hover, demand):
     assert row["model_steady_state_error_fraction"] < 0.01
     assert row["cross_coupling_fraction"] < 0.20
     assert not row["position_limit_hit"]
+    assert row["saturation_fraction"] == 0.0  # neither position nor rate limits
 
 
 @pytest.mark.jsbsim
@@ -179,7 +184,7 @@ def test_without_the_holding_prefilter_the_u_zero_defeats_a_pitch_hold(hover):
     sc = _scenario()
     des = design_model_following(triple, replace(sc.OPTIONS, hold_slow_zeros=False))
     model = ideal_model_of(des)
-    assert model.A_m.shape[0] == des.triple.n
+    assert model.A_m.shape[0] == des.triple.n + triple.m  # no prefilter states; the command lag's
     dt, n = 1.0 / 60.0, 1800
     _, Y, _ = ideal_trajectory(model, [Command("theta", "step", 1.0, start_s=0.0)], dt, n, triple.p, triple.m)
     i = triple.outputs.index("theta")

@@ -506,7 +506,15 @@ def trimmed_session(trim_point: TrimPoint, *, aircraft: str | Aircraft | None = 
 
 
 def place_at_trim(session: Session, trim_point: TrimPoint) -> None:
-    """Write a trim point's controls and state into an open session (and settle)."""
+    """Write a trim point's controls and state into an open session (and settle).
+
+    The state is written twice: once with the settle (FCS lags and rotor inflow to their
+    quasi-steady values), then again through ``run_ic`` alone. Flying straight after the settle's
+    trim-mode frames gives a rotor a first-step kick (ah1s at hover: 0.13 ft/s of heave in one
+    1/120 s step, a wrong initial output error for a controller); the second ``run_ic`` starts
+    the integration from the trimmed state cleanly (fixed-wing runs are unchanged to 1e-3).
+    """
     for prop, value in trim_point.controls.items():
         session.set(prop, value)
     session.write_state(trim_point.state)
+    session.write_state(trim_point.state, settle=False)

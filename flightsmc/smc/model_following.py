@@ -128,6 +128,10 @@ class ModelFollowingOptions:
         (:func:`quasi_steady_gain`). 0 gives the D.C. prefilter of §7.3.1.
     hold_slow_zeros : bool
         Use the holding prefilter when the controlled channels have slow zeros (default).
+    command_lag_s : float
+        The ideal model sees the demand through 1/(τ s + 1) with this τ [s] (0: not at all): the
+        model's feedforward then ramps at a step instead of jumping (by up to 0.04 of the collective's
+        range on the ah1s, more than its rate limit allows in one 1/120 s step).
     zero_margin, zero_shift : float
         Error-triple zeros with 0 ≤ Re z < zero_margin are accepted (see the module notes); the
         static design then runs on A_s - σI, σ = max Re z + zero_shift.
@@ -150,6 +154,7 @@ class ModelFollowingOptions:
     gamma_factor: float = 1.1
     slow_modes: float = 0.05
     hold_slow_zeros: bool = True
+    command_lag_s: float = 0.1
     zero_margin: float = 0.02
     zero_shift: float = 0.01
     boundary_gain: float | None = 4.0
@@ -377,8 +382,10 @@ def design_model_following(triple: DesignTriple, options: ModelFollowingOptions 
         rho0 = gains["K_a"] * fc_ / (1.0 - k_ * gains["K_g"])
         if rho0 > 0:
             gains["delta"] = rho0 / opts.boundary_gain
+    if opts.command_lag_s < 0:
+        raise DesignError(f"command_lag_s: expected a time constant >= 0 s, got {opts.command_lag_s!r}")
     gains = {**gains, "gamma_min": ncf.gamma_min, "gamma": ncf.gamma,
-             "sigma": sigma}
+             "sigma": sigma, "command_lag_s": float(opts.command_lag_s)}
     matrices = {
         "A_m": A_m, "B_m": B_aug, "C_m": C_m, "L_x": L_x, "L_r": L_r,
         "A_s": A_s, "B_s": B_s, "C_s": C_s, "K_s": K_s, "H_s": H_s, "X": ncf.X, "Z": ncf.Z,
@@ -434,7 +441,8 @@ def ideal_model_of(design: SMCDesign) -> IdealModel:
 
     x_m' = A_m x_m + B_m L_r r, y_m = C_m x_m, U_ff = L_x x_m + L_r r with A_m = A_s + B_s K_s
     (eq. 7.18 with x̂ = x_m); n_m = n + m, the size of the design's triple, plus the holding
-    prefilter's states when the design has one (``Z_r``: :func:`~flightsmc.ideal_model.holding_prefilter`).
+    prefilter's states when the design has one (``Z_r``: :func:`~flightsmc.ideal_model.holding_prefilter`),
+    plus the command lag's m states when ``gains["command_lag_s"]`` > 0.
     """
     if design.method != "model_following":
         raise DesignError(f"ideal_model_of needs a model_following design, got method {design.method!r}")
@@ -442,14 +450,15 @@ def ideal_model_of(design: SMCDesign) -> IdealModel:
     model = IdealModel(A_m=np.asarray(M["A_m"]), B=np.asarray(M["B_m"]), C=np.asarray(M["C_m"]),
                        L_x=np.asarray(M["L_x"]), L_r=np.asarray(M["L_r"]),
                        tracked=tuple(design.info["tracked"]), outputs=tuple(design.triple.outputs))
-    if "Z_r" not in M:
-        return model
-    g = np.asarray(M["g"]).ravel()
-    Z = np.atleast_2d(np.asarray(M["Z_r"], float))
-    pf = HoldingPrefilter(D=np.asarray(M["L_r"]) / g[:, None], Z=Z, B_z=np.asarray(M["B_zr"], float),
-                          C_z=np.asarray(M["C_zr"], float), zeros=np.linalg.eigvals(Z),
-                          slow_poles=np.zeros(0, dtype=complex))
-    return model.with_prefilter(pf, input_map=np.diag(g))
+    if "Z_r" in M:
+        g = np.asarray(M["g"]).ravel()
+        Z = np.atleast_2d(np.asarray(M["Z_r"], float))
+        pf = HoldingPrefilter(D=np.asarray(M["L_r"]) / g[:, None], Z=Z, B_z=np.asarray(M["B_zr"], float),
+                              C_z=np.asarray(M["C_zr"], float), zeros=np.linalg.eigvals(Z),
+                              slow_poles=np.zeros(0, dtype=complex))
+        model = model.with_prefilter(pf, input_map=np.diag(g))
+    tau = float(design.gains.get("command_lag_s", 0.0))
+    return model.with_command_lag(tau) if tau > 0 else model
 
 
 @dataclass(frozen=True)
