@@ -112,3 +112,24 @@ def test_command_lag_turns_the_feedforward_jump_into_a_ramp():
     assert np.max(np.abs(y_lag[t >= 10.0] - y[t >= 10.0])) < 1e-3
     with pytest.raises(DesignError, match="time constant > 0"):
         base.with_command_lag(0.0)
+
+
+def test_holding_prefilter_carries_a_complex_pair_in_real_form():
+    # G(s) = (s² - 2σs + σ² + ω²)/((σ² + ω²)(s + 1)³), slow RHP pair σ ± jω = 0.005 ± 0.02j, under
+    # u = k_i ξ, ξ' = v - y (one slow closed-loop pole at -0.0047 next to the pair).
+    import control
+
+    sigma, omega = 0.005, 0.02
+    G = control.ss(control.tf(np.array([1.0, -2 * sigma, sigma**2 + omega**2]) / (sigma**2 + omega**2),
+                              np.polymul([1, 2, 1], [1, 1])))
+    A, B, C = np.asarray(G.A), np.asarray(G.B), np.asarray(G.C)
+    n = A.shape[0]
+    A_m = np.block([[A, 0.004 * B], [-C, np.zeros((1, 1))]])
+    B_v = np.vstack([np.zeros((n, 1)), [[1.0]]])
+    C_m = np.hstack([C, np.zeros((1, 1))])
+    pf = holding_prefilter(A_m, B_v, C_m, slow=0.05)
+    assert pf.k == 2 and np.isrealobj(pf.Z)
+    np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(pf.Z)),
+                               [complex(sigma, -omega), complex(sigma, omega)], atol=1e-9)
+    t, y, _ = _step(_model(A_m, B_v, C_m, pf), 300.0, dt=0.1)
+    assert np.max(np.abs(y[t >= 150.0] - 1.0)) < 1e-2
