@@ -133,3 +133,13 @@ def test_holding_prefilter_carries_a_complex_pair_in_real_form():
                                [complex(sigma, -omega), complex(sigma, omega)], atol=1e-9)
     t, y, _ = _step(_model(A_m, B_v, C_m, pf), 300.0, dt=0.1)
     assert np.max(np.abs(y[t >= 150.0] - 1.0)) < 1e-2
+
+
+def test_holding_prefilter_refuses_more_slow_poles_than_slow_zeros():
+    # G(s) = (s + 0.01)(s + 5)/((s + 0.001)(s + 0.002)(s + 1)): two slow poles, one slow zero.
+    poles = np.array([-0.001, -0.002, -1.0])
+    numerator = np.poly1d([1.0, 5.01, 0.05])
+    c = [numerator(p) / np.prod([p - q for q in poles if q != p]) for p in poles]
+    A_m, B, C = np.diag(poles), np.ones((3, 1)), np.array([c])
+    with pytest.raises(DesignError, match=r"2 mode\(s\) slower than 0.05 rad/s .* but 1 slow zero"):
+        holding_prefilter(A_m, B, C, slow=0.05)

@@ -69,7 +69,7 @@ def test_hover_design_structure(hover):
         assert np.min(np.abs(des.sliding_poles - (-a))) < 1e-6
     # The hover u-zero (+0.008 rad/s) is reported, not hidden.
     assert any(z[0] > 0 for z in des.info["slow_unstable_zeros"])
-    assert "right half plane" in des.info["warnings"][0]
+    assert any("right half plane" in w for w in des.info["warnings"])
     assert 1.0 <= des.gains["gamma_min"] < 4.0
     # The ideal model in plant-input coordinates: A_m = A_aug + B_aug L_x (IdealModel's contract) on
     # the loop's states, followed by the holding prefilter's states.

@@ -294,9 +294,13 @@ def design_model_following(triple: DesignTriple, options: ModelFollowingOptions 
         raise DesignError(f"internal check failed: the loop-shaping ideal model is not stable (poles {poles_m})")
     C_m = np.hstack([C, np.zeros((p, m))])
     hold = None
+    warnings: list[str] = []
     if opts.hold_slow_zeros and opts.slow_modes > 0:
-        hold = holding_prefilter(A_m, B_s, C_m[idx], slow=opts.slow_modes)
-        if hold.k == 0:
+        try:
+            hold = holding_prefilter(A_m, B_s, C_m[idx], slow=opts.slow_modes)
+        except DesignError as exc:  # more slow poles than slow zeros: keep the quasi-steady prefilter
+            warnings.append(f"holding prefilter not used ({exc}); the slow modes are frozen instead")
+        if hold is not None and hold.k == 0:
             hold = None
     if hold is None:
         L_r_s = prefilter_from_gain(quasi_steady_gain(A_m, B_s, C_m[idx], slow=opts.slow_modes))
@@ -315,7 +319,6 @@ def design_model_following(triple: DesignTriple, options: ModelFollowingOptions 
                        inputs=tuple(f"u_vsc{i}" for i in range(r)), outputs=tuple(triple.outputs))
     zeros = invariant_zeros(A_s, B_st, C_s)
     slow_unstable = [complex(z) for z in zeros if z.real >= -ZERO_TOL]
-    warnings: list[str] = []
     sigma = 0.0
     if slow_unstable:
         worst = max(z.real for z in slow_unstable)
