@@ -7,7 +7,7 @@ Entity paths (one timeline, ``sim_time``, a duration in seconds):
 - ``switching/s<i>``, ``switching/norm`` and ``switching/delta`` (the boundary-layer constant)
 - ``inputs/<name>/demand``, ``inputs/<name>/applied`` (deviation from trim, after clipping),
   ``inputs/<name>/min`` and ``inputs/<name>/max`` (limits in deviation coordinates)
-- ``flight/<name>``             α, β [deg], load factor n_z [g] ... (JSBSim runs)
+- ``flight/<name>``             α, β [deg], load factor n_z [g], ground speed [kt] (JSBSim runs)
 - ``world/aircraft``            pose (Transform3D, NED, ft) with a body box; ``world/trajectory``
 - ``events``                    text log (boundary layer reached, saturation, end of run)
 
@@ -78,7 +78,7 @@ def blueprint(record: RunRecord) -> rrb.Blueprint:
     plots += [rrb.TimeSeriesView(origin=f"/inputs/{n}", name=f"{n}: demand, applied, limits") for n in record.inputs]
     plots.append(rrb.TimeSeriesView(origin="/switching", name="switching function s"))
     if record.flight:
-        plots.append(rrb.TimeSeriesView(origin="/flight", name="alpha, beta, n_z"))
+        plots.append(rrb.TimeSeriesView(origin="/flight", name="alpha, beta, n_z, ground speed"))
     top: list = [rrb.Grid(*plots)]
     if record.position_ft is not None:
         top.append(rrb.Spatial3DView(origin="/world", name="pose and trajectory"))

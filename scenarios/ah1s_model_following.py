@@ -99,6 +99,7 @@ def run_row(run: FlightRun, demand: str, rrd: Path) -> dict[str, Any]:
         "saturation_fraction": m["saturation_fraction"],
         "chattering": m["chattering_per_s"],
         "position_limit_hit": position_limit_hit(run),
+        "groundspeed_end_kts": float(run.flight["groundspeed_kts"][-1]),
         "tracking_rms": {k: v["rms"] for k, v in m["tracking"].items()},
         "duration_s": m["duration_s"],
         "rrd": str(rrd),
@@ -106,16 +107,17 @@ def run_row(run: FlightRun, demand: str, rrd: Path) -> dict[str, Any]:
 
 
 def print_table(rows: list[dict[str, Any]]) -> None:
-    """Tracking error (RMS of y - y_m of the demanded output / step), steady-state error and cross-coupling."""
+    """Tracking error (RMS of y - y_m of the demanded output / step), steady-state error, cross-coupling, ground
+    speed at the end."""
     print(f"{'flight point':<24}{'demand':>8}{'stable':>8}{'rms e/r':>9}{'ss err':>8}{'model ss':>9}"
-          f"{'cross':>7}{'(worst)':>9}{'sat.':>6}{'limit':>7}")
+          f"{'cross':>7}{'(worst)':>9}{'sat.':>6}{'limit':>7}{'gs kt':>7}")
     for r in rows:
         worst = max(r["cross_coupling"], key=r["cross_coupling"].get) if r["cross_coupling"] else "-"
         rel = r["tracking_rms"][r["demand"]] / abs(r["amplitude"])
         print(f"{r['flight_point']:<24}{r['demand']:>8}{r['stable']!s:>8}{rel:>9.3f}"
               f"{r['steady_state_error_fraction']:>8.3f}{r['model_steady_state_error_fraction']:>9.3f}"
               f"{r['cross_coupling_fraction']:>7.3f}{worst:>9}{r['saturation_fraction']:>6.3f}"
-              f"{r['position_limit_hit']!s:>7}")
+              f"{r['position_limit_hit']!s:>7}{r['groundspeed_end_kts']:>7.1f}")
 
 
 def main(argv: list[str] | None = None) -> int:

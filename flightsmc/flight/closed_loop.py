@@ -213,6 +213,7 @@ def euler_to_quaternion(phi: np.ndarray, theta: np.ndarray, psi: np.ndarray) -> 
     return np.stack([x, y, z, w], axis=-1)
 
 
+_FPS_PER_KT = 1.6878098571
 #: Flight data recorded at every sample (the last three integrate the position).
 _RECORDED = ("alpha_deg", "beta_deg", "nz_g", "phi", "theta", "psi", "vn", "ve", "vd")
 
@@ -544,7 +545,8 @@ def _assemble(buf: Mapping[str, np.ndarray], trim_point: TrimPoint, triple: Any,
               sat_intervals: tuple, tracked: tuple[str, ...], *, controller_hz: float) -> FlightRun:
     t = buf["t"]
     fl = {key: buf["flight"][:, i] for i, key in enumerate(_RECORDED)}
-    flight = {"alpha_deg": fl["alpha_deg"], "beta_deg": fl["beta_deg"], "nz_g": fl["nz_g"]}
+    flight = {"alpha_deg": fl["alpha_deg"], "beta_deg": fl["beta_deg"], "nz_g": fl["nz_g"],
+              "groundspeed_kts": np.hypot(fl["vn"], fl["ve"]) / _FPS_PER_KT}
     quat = euler_to_quaternion(fl["phi"], fl["theta"], fl["psi"])
     limits = {n: (float(lo[i]), float(hi[i])) for i, n in enumerate(triple.inputs)}
     metrics = flight_metrics(t, buf["y"], buf["y_m"], buf["u"], buf["s"], triple=triple, delta=delta,
