@@ -480,8 +480,14 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
         dy = [c * g() - y for c, g, y in zip(sc_l, out_get, y0_l, strict=True)]
         if noisy:
             dy = [d + w for d, w in zip(dy, noise[k], strict=True)]
-        alpha, nz, agl = get_alpha(), get_nz(), get_agl()
-        nan = any(v != v for v in dy)
+        sampled = k % every == 0
+        if sampled:  # the recorded flight data include α and n_z: read them once
+            flight_now = [g() for g in rec_get]
+            alpha, nz, agl = flight_now[0], flight_now[2], get_agl()
+        else:
+            alpha, nz, agl = get_alpha(), get_nz(), get_agl()
+        total = sum(dy)
+        nan = total != total  # NaN (or inf - inf) in any output
         if nan or not a_lo <= alpha <= a_hi or not nz_lo <= nz <= nz_hi or agl < cfg.min_agl_ft:
             end_reason = divergence_reason(cfg, nan=nan, alpha=alpha, nz=nz, agl=agl)
             break
@@ -505,8 +511,8 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
         if not reached and math.sqrt(math.fsum(v * v for v in sw)) <= delta:
             reached = True
             events.append((t, "INFO", f"||s|| entered the boundary layer (delta={delta:g})"))
-        if k % every == 0:
-            rec.append((t, dy, k, cmd, demand, sw, [g() for g in rec_get]))
+        if sampled:
+            rec.append((t, dy, k, cmd, demand, sw, flight_now))
         if k == n_steps:
             break
         if lagged:
