@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from operator import add, mul, sub
 from typing import Any
 
 import numpy as np
@@ -453,7 +454,8 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
     every = max(1, cfg.sample_every)
     events: list[tuple[float, str, str]] = [(0.0, "INFO", f"start at {trim_point.flight_point.label}")]
     # The loop works on plain Python floats: with a handful of signals, numpy's per-call overhead
-    # would cost more than the arithmetic (see `flightsmc bench`).
+    # would cost more than the arithmetic, and map() with operator functions beats comprehensions
+    # over zip() by about 2x (see `flightsmc bench`).
     step = ctrl.list_stepper()
     y0_l, sc_l, u0_l = y0.tolist(), out_scale.tolist(), u0.tolist()
     lo_l, hi_l, sm_l = lo.tolist(), hi.tolist(), (rate * T).tolist()
@@ -477,9 +479,9 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
     in_set = [[nd.set_double_value for nd in nodes] for nodes in in_nodes]
     for k in range(n_steps + 1):
         t = k * T
-        dy = [c * g() - y for c, g, y in zip(sc_l, out_get, y0_l, strict=True)]
+        dy = list(map(sub, map(mul, sc_l, [g() for g in out_get]), y0_l))
         if noisy:
-            dy = [d + w for d, w in zip(dy, noise[k], strict=True)]
+            dy = list(map(add, dy, noise[k]))
         sampled = k % every == 0
         if sampled:  # the recorded flight data include α and n_z: read them once
             flight_now = [g() for g in rec_get]
@@ -492,11 +494,10 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
             end_reason = divergence_reason(cfg, nan=nan, alpha=alpha, nz=nz, agl=agl)
             break
         # Model following of the output error (eq. 7.4): u = L_x x_m + L_r r - u_e(e_y).
-        u_e, sw = step([a - b for a, b in zip(Ym_l[k], dy, strict=True)])
-        demand = [a + b - c for a, b, c in zip(u0_l, Uff_l[k], u_e, strict=True)]
-        # Rate limit about the previous command, then the position limits.
-        cmd = [min(max(d, p_ - s_, lo_), p_ + s_, hi_)
-               for d, p_, s_, lo_, hi_ in zip(demand, u_prev, sm_l, lo_l, hi_l, strict=True)]
+        u_e, sw = step(list(map(sub, Ym_l[k], dy)))
+        demand = list(map(sub, map(add, u0_l, Uff_l[k]), u_e))
+        # Rate limit about the previous command, then the position limits: min(max(d, p - s, lo), p + s, hi).
+        cmd = list(map(min, map(max, demand, map(sub, u_prev, sm_l), lo_l), map(add, u_prev, sm_l), hi_l))
         if cmd != demand or True in saturated:
             clipped = [c != d for c, d in zip(cmd, demand, strict=True)]
             sat_steps += True in clipped
