@@ -189,3 +189,41 @@ def test_without_the_holding_prefilter_the_u_zero_defeats_a_pitch_hold(hover):
     _, Y, _ = ideal_trajectory(model, [Command("theta", "step", 1.0, start_s=0.0)], dt, n, triple.p, triple.m)
     i = triple.outputs.index("theta")
     assert abs(Y[-1, i] - 1.0) > 0.2
+
+
+@pytest.mark.jsbsim
+def test_unwind_moves_the_law_output_toward_the_applied_input(hover):
+    # Back-calculation: after unwind(excess), the law's output g(a e_w + u_e) grows by a·dt·excess
+    # (so the demand u0 + U_ff - u falls toward what the clipped actuator applied).
+    _, des, _ = hover
+    law = des.controller()
+    rng = np.random.default_rng(2)
+    y, xc = 0.01 * rng.standard_normal(6), 0.01 * rng.standard_normal(4)
+    excess, dt = np.array([0.02, 0.0, -0.01, 0.0]), 1.0 / 120.0
+    du = law.u(y, law.unwind(xc, excess, dt)) - law.u(y, xc)
+    a = np.asarray(des.matrices["a"]).ravel()
+    np.testing.assert_allclose(du, a * dt * excess, atol=1e-12)
+
+
+@pytest.mark.jsbsim
+def test_60kt_heading_rate_step_holds_with_anti_windup_and_departs_without(hover):
+    # The hover design at 60 kt: a 5 deg/s wings-level heading-rate step saturates the pedal for
+    # seconds. Without anti-windup the W1 integrator winds up and, once the yaw rate overshoots,
+    # holds full pedal: the yaw rate runs away (to about 4x the demand by 30 s). With it the yaw
+    # rate comes back to the demand.
+    from flightsmc.flight.closed_loop import Command, FlightConfig, fly
+    from flightsmc.flight.trim import trim
+
+    _, des, _ = hover
+    sc = _scenario()
+    tp = trim("ah1s", "vc_kts=60,alt_ft=500")
+    model = ideal_model_of(des)
+    rows = {}
+    for anti_windup in (True, False):
+        cfg = FlightConfig(duration_s=30.0, controller_hz=120.0, tracked=model.tracked, anti_windup=anti_windup,
+                           commands=(Command("psidot", "step", sc.STEPS["psidot"], start_s=sc.STEP_AT_S),),
+                           alpha_limits_deg=(-181.0, 181.0))
+        rows[anti_windup] = sc.run_row(fly(des, tp, cfg, ideal_model=model), "psidot", Path("unused.rrd"))
+    assert rows[True]["stable"]
+    assert rows[True]["steady_state_error_fraction"] < 0.10
+    assert rows[False]["steady_state_error_fraction"] > 1.0

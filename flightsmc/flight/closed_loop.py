@@ -141,6 +141,9 @@ class FlightConfig:
         (actuator bandwidth uncertainty); absent inputs have none.
     noise_seed : int
         Seed of the sensor noise.
+    anti_windup : bool
+        Let a law with integrators (``unwind``, the model-following W1 states) back-calculate them
+        when a limit clips its command (default); ``False`` flies it without.
     """
 
     duration_s: float = 30.0
@@ -159,6 +162,7 @@ class FlightConfig:
     sensor_bias: Mapping[str, float] = field(default_factory=dict)
     actuator_tau_s: Mapping[str, float] = field(default_factory=dict)
     noise_seed: int = 0
+    anti_windup: bool = True
 
 
 @dataclass(frozen=True)
@@ -457,6 +461,7 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
     # would cost more than the arithmetic, and map() with operator functions beats comprehensions
     # over zip() by about 2x (see `flightsmc bench`).
     step = ctrl.list_stepper()
+    unwind = getattr(law, "unwind", None) if cfg.anti_windup else None
     y0_l, sc_l, u0_l = y0.tolist(), out_scale.tolist(), u0.tolist()
     lo_l, hi_l, sm_l = lo.tolist(), hi.tolist(), (rate * T).tolist()
     Ym_l, Uff_l = Y_m.tolist(), U_ff.tolist()
@@ -499,6 +504,8 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
         # Rate limit about the previous command, then the position limits: min(max(d, p - s, lo), p + s, hi).
         cmd = list(map(min, map(max, demand, map(sub, u_prev, sm_l), lo_l), map(add, u_prev, sm_l), hi_l))
         if cmd != demand or True in saturated:
+            if unwind is not None and cmd != demand:  # anti-windup of the law's integrators
+                ctrl.xc = unwind(ctrl.xc, np.subtract(demand, cmd), T)
             clipped = [c != d for c, d in zip(cmd, demand, strict=True)]
             sat_steps += True in clipped
             for i, name in enumerate(triple.inputs):

@@ -28,7 +28,9 @@ Design (:func:`design_model_following`):
    lie in ker C_s and drive the outputs, so F C_s A_s cannot vanish on ker C_s (``info["L_obstruction"]``, see
    :func:`~flightsmc.smc.static.reaching_obstruction`); the thesis's 3e-19 is not reproducible.
 5. **Control law** (eq. 7.24–7.27): u_vsc = -(F C_s B_st)⁻¹ [G_l e_y + ρ s/(‖s‖ + δ)],
-   ρ = (k K_g ‖G_l e_y‖ + K_a ‖F C_s‖)/(1 - k K_g).
+   ρ = (k K_g ‖G_l e_y‖ + K_a ‖F C_s‖)/(1 - k K_g). The W1 error states are integrators: when a
+   limit clips the plant input they are back-calculated (:meth:`ModelFollowingLaw.unwind`), or a
+   saturated pedal winds them up and the yaw runs away (the hover design at 60 kt).
 
 Slowly unstable invariant zeros. A zero of the error triple at 0 ≤ Re z < ``zero_margin`` (the
 ah1s at hover has one at +0.008 rad/s: holding attitude with cyclic against the speed-stability
@@ -517,6 +519,16 @@ class ModelFollowingLaw:
 
     def xc_dot(self, y: np.ndarray, xc: np.ndarray) -> np.ndarray:
         return self.u_e(y)
+
+    def unwind(self, xc: np.ndarray, excess: np.ndarray, dt: float) -> np.ndarray:
+        """Back-calculation anti-windup of the W1 error integrators e_w over one period ``dt``.
+
+        ``excess`` is the demanded minus the applied plant input (after position and rate limits).
+        The law's output g(a e_w + u_e) enters the plant input with a minus sign, so e_w moves by
+        dt excess/g: its contribution g a e_w closes the gap at the rate a_i (tracking time = the
+        W1 integral time 1/a_i) instead of integrating an error the actuator cannot act on.
+        """
+        return xc + dt * np.asarray(excess, dtype=float) / self.g
 
 
 def runtime_law(triple: DesignTriple, matrices: Mapping[str, Any], gains: Mapping[str, float]) -> ModelFollowingLaw:
