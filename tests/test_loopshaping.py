@@ -104,3 +104,18 @@ def test_repeated_corners_are_refused_with_the_reason():
 def test_gamma_factor_must_exceed_one():
     with pytest.raises(DesignError, match=r"factor .* must be > 1"):
         ncfsyn(np.zeros((1, 1)), np.ones((1, 1)), np.ones((1, 1)), factor=1.0)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_gamma_min_is_the_hankel_norm_bound_on_mimo_plants(seed):
+    # Glover & McFarlane: b_opt = 1/γ_min = sqrt(1 - ‖[Ñ M̃]‖_H²) for the normalised left coprime
+    # factors (Skogestad & Postlethwaite, eq. 9.67). Checked here with Hankel singular values from
+    # Lyapunov gramians (python-control), independent of the X Riccati and λmax(ZX) of eq. 7.16.
+    rng = np.random.default_rng(seed)
+    n, m, p = 5, 2, 3
+    A, B, C = rng.standard_normal((n, n)), rng.standard_normal((n, m)), rng.standard_normal((p, n))
+    res = ncfsyn(A, B, C)
+    H = -res.Z @ C.T  # Ñ = (A + HC, B, C, 0), M̃ = (A + HC, H, C, I)
+    nlcf = control.ss(A + H @ C, np.hstack([B, H]), C, np.hstack([np.zeros((p, m)), np.eye(p)]))
+    hankel = float(np.max(control.hankel_singular_values(nlcf)))
+    assert res.gamma_min == pytest.approx(1.0 / np.sqrt(1.0 - hankel**2), rel=1e-8)
