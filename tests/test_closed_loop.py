@@ -165,3 +165,11 @@ def test_uncertainty_hooks(f16_design):
         fly(design, tp, FlightConfig(duration_s=1.0, sensor_noise={"alpha": 0.1}))
     with pytest.raises(AircraftError, match="has no property 'aero/no-such-thing'"):
         fly(design, tp, FlightConfig(duration_s=1.0, properties={"aero/no-such-thing": 1.0}))
+
+
+def test_command_values_match_value_at_every_time():
+    from flightsmc.flight.closed_loop import Command
+
+    t = np.arange(0, 12.0, 0.01)
+    for c in (Command("q", "step", 0.1, start_s=1.0), Command("q", "doublet", -0.2, start_s=2.0, width_s=3.0)):
+        np.testing.assert_array_equal(c.values(t), [c.value(tk) for tk in t])

@@ -68,6 +68,16 @@ class Command:
             return -self.amplitude
         return 0.0
 
+    def values(self, t: np.ndarray) -> np.ndarray:
+        """:meth:`value` at every time of ``t`` [s] (one array operation)."""
+        t = np.asarray(t, dtype=float)
+        on = t >= self.start_s
+        if self.kind == "step":
+            return np.where(on, self.amplitude, 0.0)
+        first = on & (t < self.start_s + self.width_s)
+        second = (t >= self.start_s + self.width_s) & (t < self.start_s + 2 * self.width_s)
+        return np.where(first, self.amplitude, 0.0) - np.where(second, self.amplitude, 0.0)
+
 
 @dataclass(frozen=True)
 class Turbulence:
@@ -301,7 +311,7 @@ def ideal_trajectory(model: IdealModel | None, commands: Sequence[Command], T: f
     Phi, Gamma = model.discretise(T)
     R = np.zeros((n_steps + 1, len(model.tracked)))
     for c in commands:
-        R[:, model.tracked.index(c.output)] += [c.value(tk) for tk in times]
+        R[:, model.tracked.index(c.output)] += c.values(times)
     X_m = np.zeros((n_steps + 1, model.A_m.shape[0]))  # the model may have more states than the plant
     GR = R @ Gamma.T
     for k in range(n_steps):
