@@ -30,7 +30,8 @@ import scipy.linalg as sla
 from .errors import DesignError
 from .triple import DesignTriple
 
-__all__ = ["IdealModel", "HoldingPrefilter", "holding_prefilter", "lqr_ideal_model", "unit_scale"]
+__all__ = ["IdealModel", "HoldingPrefilter", "holding_prefilter", "lqr_ideal_model", "require_stable_model",
+           "unit_gain_prefilter", "unit_scale"]
 
 
 def unit_scale(unit: str) -> float:
@@ -166,6 +167,31 @@ class HoldingPrefilter:
         return float(np.exp(max((z.real for z in self.zeros), default=0.0) * t))
 
 
+def require_stable_model(A_m: np.ndarray) -> np.ndarray:
+    """The eigenvalues of A_m, after checking they are all in the open left half plane."""
+    poles = np.linalg.eigvals(A_m)
+    if not np.all(poles.real < 0):
+        raise DesignError(f"the ideal model is not stable (max Re pole {poles.real.max():.3g}): no steady state")
+    return poles
+
+
+def unit_gain_prefilter(dc: np.ndarray) -> np.ndarray:
+    """L_r = dc⁻¹ for unit steady-state gain (§7.3.1), dc square and well conditioned.
+
+    Raises
+    ------
+    DesignError
+        If dc is not square, or singular (a controlled output that cannot be held).
+    """
+    if dc.shape[0] != dc.shape[1]:
+        raise DesignError(f"prefilter: need as many references as controlled outputs, got D.C. gain {dc.shape}")
+    cond = np.linalg.cond(dc)
+    if not cond < 1e10:
+        raise DesignError(f"the ideal model's steady-state gain to the controlled outputs is singular (cond "
+                          f"{cond:.3g}): some controlled output cannot be held at a constant demand")
+    return np.linalg.inv(dc)
+
+
 def _slow_zero_basis(A: np.ndarray, B: np.ndarray, C: np.ndarray, slow: float
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Zeros |z| < slow of the square (A, B, C) and a real basis: A X + B U = X Z, C X = 0."""
@@ -228,19 +254,13 @@ def holding_prefilter(A_m: np.ndarray, B: np.ndarray, C_c: np.ndarray, *, slow: 
     q = C_c.shape[0]
     if q != m:
         raise DesignError(f"holding_prefilter needs as many controlled outputs as model inputs, got {q} and {m}")
-    poles = np.linalg.eigvals(A_m)
-    if not np.all(poles.real < 0):
-        raise DesignError(f"the ideal model is not stable (max Re pole {poles.real.max():.3g}): no steady state")
+    poles = require_stable_model(A_m)
     X_z, U_z, Z, zeros = _slow_zero_basis(A_m, B, C_c, slow)
     k = Z.shape[0]
     Pi = np.linalg.solve(-A_m, B)
     slow_poles = np.sort_complex(poles[np.abs(poles) < slow])
     if k == 0:
-        dc = C_c @ Pi
-        if not np.linalg.cond(dc) < 1e10:
-            raise DesignError(f"the ideal model's gain to the controlled outputs is singular (cond "
-                              f"{np.linalg.cond(dc):.3g}): some controlled output cannot be held at a constant demand")
-        return HoldingPrefilter(D=np.linalg.inv(dc), Z=np.zeros((0, 0)), B_z=np.zeros((0, q)),
+        return HoldingPrefilter(D=unit_gain_prefilter(C_c @ Pi), Z=np.zeros((0, 0)), B_z=np.zeros((0, q)),
                                 C_z=np.zeros((m, 0)), zeros=zeros, slow_poles=slow_poles)
     _, Q, j = sla.schur(A_m.T, output="real", sort=lambda re, im: np.hypot(re, im) < slow)
     W = Q[:, :j]

@@ -32,6 +32,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ..errors import DesignError
+from ..ideal_model import require_stable_model, unit_gain_prefilter
 
 __all__ = [
     "DEFAULT_A",
@@ -336,14 +337,5 @@ def prefilter(A_m: np.ndarray, B_m: np.ndarray, C_c: np.ndarray) -> np.ndarray:
     DesignError
         If A_m is not Hurwitz or the steady-state gain is singular.
     """
-    poles = np.linalg.eigvals(A_m)
-    if not np.all(poles.real < 0):
-        raise DesignError(f"the ideal model is not stable (max Re pole {poles.real.max():.3g}): no steady state")
-    dc = C_c @ np.linalg.solve(-A_m, B_m)
-    if dc.shape[0] != dc.shape[1]:
-        raise DesignError(f"prefilter: need as many references as controlled outputs, got DC gain {dc.shape}")
-    cond = np.linalg.cond(dc)
-    if not cond < 1e10:
-        raise DesignError(f"the ideal model's steady-state gain to the controlled outputs is singular (cond "
-                          f"{cond:.3g}): some controlled output cannot be held at a constant demand")
-    return np.linalg.inv(dc)
+    require_stable_model(A_m)
+    return unit_gain_prefilter(C_c @ np.linalg.solve(-A_m, B_m))

@@ -63,7 +63,7 @@ import scipy.linalg as sla
 from ..analysis import ZERO_TOL, analyze, complex_pairs, invariant_zeros
 from ..design import SMCDesign
 from ..errors import DesignError, StructureError
-from ..ideal_model import HoldingPrefilter, IdealModel, holding_prefilter, unit_scale
+from ..ideal_model import HoldingPrefilter, IdealModel, holding_prefilter, unit_gain_prefilter, unit_scale
 from ..robust import PoleRegion, robustness_measures
 from ..triple import DesignTriple
 from .laws import StaticSMCLaw
@@ -305,7 +305,7 @@ def design_model_following(triple: DesignTriple, options: ModelFollowingOptions 
         if hold is not None and hold.k == 0:
             hold = None
     if hold is None:
-        L_r_s = prefilter_from_gain(quasi_steady_gain(A_m, B_s, C_m[idx], slow=opts.slow_modes))
+        L_r_s = unit_gain_prefilter(quasi_steady_gain(A_m, B_s, C_m[idx], slow=opts.slow_modes))
     else:
         L_r_s = hold.D
     # Ideal model in plant-input coordinates (see the module notes).
@@ -407,15 +407,6 @@ def design_model_following(triple: DesignTriple, options: ModelFollowingOptions 
             f"so steps are held (zero dynamics grow x{hold.growth(30.0):.2f} over 30 s, the plant's own drift)")
     return SMCDesign(method="model_following", triple=aug, analysis=an.to_dict(), matrices=matrices,
                      gains=gains, sliding_poles=sliding, robustness=measures, info=info)
-
-
-def prefilter_from_gain(dc: np.ndarray) -> np.ndarray:
-    """L_r = dc⁻¹ with the conditioning checked (see :func:`~flightsmc.smc.loopshaping.prefilter`)."""
-    cond = np.linalg.cond(dc)
-    if not cond < 1e10:
-        raise DesignError(f"the ideal model's gain to the controlled outputs is singular (cond {cond:.3g}): "
-                          "some controlled output cannot be held at a constant demand")
-    return np.linalg.inv(dc)
 
 
 def _true_sliding_matrix(sd: SMCDesign, sigma: float) -> np.ndarray | None:
