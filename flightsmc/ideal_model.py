@@ -105,11 +105,10 @@ class IdealModel:
         if not tau_s > 0:
             raise DesignError(f"command lag: expected a time constant > 0 s, got {tau_s!r}")
         n, q = self.A_m.shape[0], self.L_r.shape[1]
-        A = np.block([[self.A_m, self.reference_input], [np.zeros((q, n)), -np.eye(q) / tau_s]])
-        return IdealModel(A_m=A, B=np.vstack([self.B, np.zeros((q, self.B.shape[1]))]),
-                          C=np.hstack([self.C, np.zeros((self.C.shape[0], q))]),
-                          L_x=np.hstack([self.L_x, self.L_r]), L_r=np.zeros_like(self.L_r), tracked=self.tracked,
-                          outputs=self.outputs, B_r=np.vstack([np.zeros((n, q)), np.eye(q) / tau_s]))
+        return self._with_states(
+            A=np.block([[self.A_m, self.reference_input], [np.zeros((q, n)), -np.eye(q) / tau_s]]),
+            B_r=np.vstack([np.zeros((n, q)), np.eye(q) / tau_s]),
+            L_x=np.hstack([self.L_x, self.L_r]), L_r=np.zeros_like(self.L_r))
 
     def with_prefilter(self, pf: HoldingPrefilter, *, input_map: np.ndarray | None = None) -> IdealModel:
         """This model with the prefilter v = D r + C_z ζ, ζ' = Z ζ + B_z r in place of L_r r.
@@ -122,12 +121,16 @@ class IdealModel:
             raise DesignError("the ideal model already has prefilter states")
         n, k = self.A_m.shape[0], pf.Z.shape[0]
         G = np.eye(self.B.shape[1]) if input_map is None else np.asarray(input_map, float)
-        A = np.block([[self.A_m, self.B @ G @ pf.C_z], [np.zeros((k, n)), pf.Z]])
-        B_r = np.vstack([self.B @ G @ pf.D, pf.B_z])
+        return self._with_states(A=np.block([[self.A_m, self.B @ G @ pf.C_z], [np.zeros((k, n)), pf.Z]]),
+                                 B_r=np.vstack([self.B @ G @ pf.D, pf.B_z]),
+                                 L_x=np.hstack([self.L_x, G @ pf.C_z]), L_r=G @ pf.D)
+
+    def _with_states(self, *, A: np.ndarray, B_r: np.ndarray, L_x: np.ndarray, L_r: np.ndarray) -> IdealModel:
+        """This model with reference states appended after x_m: B and C padded with zeros to A's size."""
+        k = A.shape[0] - self.A_m.shape[0]
         return IdealModel(A_m=A, B=np.vstack([self.B, np.zeros((k, self.B.shape[1]))]),
-                          C=np.hstack([self.C, np.zeros((self.C.shape[0], k))]),
-                          L_x=np.hstack([self.L_x, G @ pf.C_z]), L_r=G @ pf.D, tracked=self.tracked,
-                          outputs=self.outputs, B_r=B_r)
+                          C=np.hstack([self.C, np.zeros((self.C.shape[0], k))]), L_x=L_x, L_r=L_r,
+                          tracked=self.tracked, outputs=self.outputs, B_r=B_r)
 
     def reference_vector(self, demands: Mapping[str, float]) -> np.ndarray:
         """r in tracked-output order from ``{output name: demand}`` (missing names are 0)."""

@@ -491,6 +491,7 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
     get_alpha, get_nz, get_agl = alpha_node.get_double_value, nz_node.get_double_value, agl_node.get_double_value
     out_get = [nd.get_double_value for nd in out_nodes]
     rec_get = [nd.get_double_value for nd in rec_nodes]
+    i_alpha, i_nz = _RECORDED.index("alpha_deg"), _RECORDED.index("nz_g")
     in_set = [[nd.set_double_value for nd in nodes] for nodes in in_nodes]
     for k in range(n_steps + 1):
         t = k * T
@@ -500,7 +501,7 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
         sampled = k % every == 0
         if sampled:  # the recorded flight data include α and n_z: read them once
             flight_now = [g() for g in rec_get]
-            alpha, nz, agl = flight_now[0], flight_now[2], get_agl()
+            alpha, nz, agl = flight_now[i_alpha], flight_now[i_nz], get_agl()
         else:
             alpha, nz, agl = get_alpha(), get_nz(), get_agl()
         total = sum(dy)
