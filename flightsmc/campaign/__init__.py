@@ -92,13 +92,13 @@ The package, one concept a module, in the order of the data flow:
   its row); :mod:`~flightsmc.campaign.faults`: the test-only fault injection it obeys;
 - :mod:`~flightsmc.campaign.results`: the results file, ``results.jsonl``;
 - :mod:`~flightsmc.campaign.runner`: the Dask runner (lock, bounded submission, infrastructure faults, resume);
-- :mod:`~flightsmc.campaign.summary` and :mod:`~flightsmc.campaign.figures`: the summary and its pictures;
-- :mod:`~flightsmc.campaign.cli`: ``flightsmc campaign run|summary|rerun``.
+- :mod:`~flightsmc.campaign.summary` and :mod:`~flightsmc.campaign.figures`: the summary and its pictures.
+
+The command line, ``flightsmc campaign run|summary|rerun``, is :mod:`flightsmc.cli.campaign`.
 """
 
 from __future__ import annotations
 
-from .cli import register
 from .definition import (
     CONTROLLERS,
     MAX_DURATION_S,
@@ -144,7 +144,6 @@ __all__ = [
     "format_summary",
     "write_summary",
     "compare",
-    "register",
     "RESULTS",
     "MAX_RUNS",
     "MAX_DURATION_S",

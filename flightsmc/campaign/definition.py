@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from ..catalogue import load_scenario, scenario_dir, scenario_names
+from ..defaults import MAX_DURATION_S
 from ..errors import CampaignError, FlightSmcError
 from ..safe_io import confined, plain_name
 from ..tables import TomlTable
@@ -34,8 +35,6 @@ REFERENCES = ("flight_point", "design")
 CONTROLLERS = ("python", "jsbsim-xml")
 #: Most runs a campaign may have (the runs are submitted in a bounded window, the results streamed).
 MAX_RUNS = 10_000_000
-#: Longest flight of a run [s].
-MAX_DURATION_S = 3600.0
 #: Default per-run time limit [s] (a run that exceeds it is a failed row saying so).
 TIME_LIMIT_S = 600.0
 #: The uncertainty tables drawn per property or signal name, in the order of a row's ``inputs``.

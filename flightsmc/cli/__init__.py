@@ -23,7 +23,7 @@ _COMMAND_MODULES = (
     "flightsmc.cli.design",
     "flightsmc.bench",
     "flightsmc.flight.jsbsim_export",
-    "flightsmc.campaign",
+    "flightsmc.cli.campaign",
     "flightsmc.cli.scenario",
     "flightsmc.cli.view",
 )

@@ -1,4 +1,4 @@
-"""``flightsmc campaign run|summary|rerun``: the command line of the campaigns."""
+"""The ``flightsmc campaign run|summary|rerun`` sub-commands (:mod:`flightsmc.campaign`)."""
 
 from __future__ import annotations
 
@@ -7,14 +7,21 @@ import json
 import sys
 from pathlib import Path
 
+from ..campaign import (
+    EXIT_UNFINISHED,
+    MAX_RUNS,
+    RESULTS,
+    execute_run,
+    iter_results,
+    load_campaign,
+    prepare_campaign,
+    read_results,
+    run_campaign,
+    task_for,
+    write_summary,
+)
 from ..errors import CampaignError
 from ..safe_io import FolderLock, cli_number
-from .definition import MAX_RUNS, load_campaign
-from .preparation import prepare_campaign
-from .results import RESULTS, iter_results, read_results
-from .runner import EXIT_UNFINISHED, run_campaign
-from .summary import write_summary
-from .worker import execute_run, task_for
 
 __all__ = ["register"]
 
