@@ -66,14 +66,23 @@ def bench_design(*, repeats: int = 7, seed: int = 0) -> dict[str, Any]:
     }
 
 
-def bench_closed_loop(*, duration_s: float = 30.0, repeats: int = 3, controller: str = "python") -> dict[str, Any]:
+def bench_closed_loop(*, duration_s: float = 30.0, repeats: int = 3, controller: str = "python",
+                      compare_numpy: bool = False) -> dict[str, Any]:
     """Closed-loop JSBSim step rate of the f16 longitudinal scenario (SMC and recording on) against the
     bare JSBSim step rate of the same model at the same trim, measured alternately in one process.
+
+    Each rate is measured twice: on the wall clock, and on the process's CPU clock
+    (``time.process_time``), which leaves out the time the process waits for a core on a shared
+    machine (``cpu_*`` fields; the paired ratio ``cpu_ratio``).
+
+    ``compare_numpy`` (Python controller only) also flies, in the same process and alternately, the law
+    through numpy as :meth:`~flightsmc.smc.laws.Controller.step` runs it, without the straight-line fast
+    path of :meth:`~flightsmc.smc.laws.Controller.list_stepper` (``numpy_*`` fields).
 
     Returns
     -------
     dict
-        ``closed_loop_steps_per_s``, ``bare_steps_per_s`` (medians) and their ``ratio``.
+        ``closed_loop_steps_per_s``, ``bare_steps_per_s`` (medians) and their paired ``ratio``.
     """
     import importlib.util
     import tempfile
@@ -89,6 +98,8 @@ def bench_closed_loop(*, duration_s: float = 30.0, repeats: int = 3, controller:
 
     if controller not in ("python", "jsbsim-xml"):
         raise SimulationError(f"--controller must be 'python' or 'jsbsim-xml', got {controller!r}")
+    if compare_numpy and controller != "python":
+        raise SimulationError("--compare-numpy compares the Python controller's law paths; use --controller python")
     path = Path(__file__).resolve().parents[1] / "scenarios" / "f16_longitudinal.py"
     spec_mod = importlib.util.spec_from_file_location("f16_longitudinal", path)
     if spec_mod is None or spec_mod.loader is None or not path.exists():
@@ -104,36 +115,78 @@ def bench_closed_loop(*, duration_s: float = 30.0, repeats: int = 3, controller:
         return _bench_jsbsim_xml(spec, tp, design, cfg, repeats=repeats)
     steps = int(round(duration_s / tp.dt_s))
     turb = spec.turbulence.properties() if spec.turbulence else {}
-    closed, bare, writes, paired = [], [], [], []
+    paths = {"": design} | ({"numpy_": _numpy_path_design(design)} if compare_numpy else {})
+    found: dict[str, dict[str, list[float]]] = {key: {k: [] for k in ("closed", "bare", "paired", "cpu_closed",
+                                                                      "cpu_bare", "cpu_paired")} for key in paths}
+    writes = []
     with tempfile.TemporaryDirectory() as tmp:
-        fly(design, tp, FlightConfig(duration_s=1.0, commands=spec.commands, tracked=spec.tracked))  # warm-up
+        for d in paths.values():  # warm-up
+            fly(d, tp, FlightConfig(duration_s=1.0, commands=spec.commands, tracked=spec.tracked))
         for _ in range(repeats):
-            session = trimmed_session(tp)
-            t0 = time.perf_counter()
-            run = fly(design, tp, cfg, session=session)
-            t1 = time.perf_counter()
-            write_recording(Path(tmp) / "bench.rrd", run.record("bench"))
-            writes.append(time.perf_counter() - t1)
-            closed.append(steps / (t1 - t0))
-            frames = int(round(1.0 / (run.metrics["controller_hz"] * tp.dt_s)))
-            bare.append(_replay_rate(tp, turb, run, frames))
-            paired.append(closed[-1] / bare[-1])
-    c, b, w = statistics.median(closed), statistics.median(bare), statistics.median(writes)
-    return {
+            for key, d in paths.items():
+                session = trimmed_session(tp)
+                t0, c0 = time.perf_counter(), time.process_time()
+                run = fly(d, tp, cfg, session=session)
+                t1, c1 = time.perf_counter(), time.process_time()
+                if not key:
+                    write_recording(Path(tmp) / "bench.rrd", run.record("bench"))
+                    writes.append(time.perf_counter() - t1)
+                frames = int(round(1.0 / (run.metrics["controller_hz"] * tp.dt_s)))
+                wall, cpu = _replay_rate(tp, turb, run, frames)
+                r = found[key]
+                r["closed"].append(steps / (t1 - t0))
+                r["cpu_closed"].append(steps / (c1 - c0))
+                r["bare"].append(wall)
+                r["cpu_bare"].append(cpu)
+                r["paired"].append(r["closed"][-1] / wall)
+                r["cpu_paired"].append(r["cpu_closed"][-1] / cpu)
+    w = statistics.median(writes)
+    result: dict[str, Any] = {
         "benchmark": f"f16 longitudinal closed loop ({design.method} SMC in Python, every signal recorded) against "
                      f"the same flight replayed open loop, {duration_s:g} s x {repeats}",
         "controller": controller,
         "jsbsim_dt_s": tp.dt_s,
         "controller_hz": run.metrics["controller_hz"],
-        "closed_loop_steps_per_s": c,
-        "bare_steps_per_s": b,
-        "ratio": statistics.median(paired),
-        "ratio_of_medians": c / b,
-        "ratios": paired,
         "recording_write_s": w,
-        "with_recording_ratio": steps / (steps / c + w) / b,
         "machine": f"{platform.machine()} python {platform.python_version()}",
     }
+    for key, r in found.items():
+        c, b = statistics.median(r["closed"]), statistics.median(r["bare"])
+        result |= {f"{key}closed_loop_steps_per_s": c, f"{key}bare_steps_per_s": b,
+                   f"{key}ratio": statistics.median(r["paired"]), f"{key}ratio_of_medians": c / b,
+                   f"{key}ratios": r["paired"], f"{key}cpu_ratio": statistics.median(r["cpu_paired"]),
+                   f"{key}cpu_ratios": r["cpu_paired"]}
+        if not key:
+            result["with_recording_ratio"] = steps / (steps / c + w) / b
+    return result
+
+
+class _NumpyPath:
+    """A runtime law seen without its straight-line form, so that :class:`~flightsmc.smc.laws.Controller`
+    steps it through numpy (the Python loop as it was before the fast path)."""
+
+    _HIDDEN = ("stage", "clipped_stage", "has_stage", "list_law")
+
+    def __init__(self, law: Any) -> None:
+        self._law = law
+
+    def __getattr__(self, name: str) -> Any:
+        if name in self._HIDDEN:
+            raise AttributeError(name)
+        return getattr(self._law, name)
+
+
+def _numpy_path_design(design: Any) -> Any:
+    """``design`` whose ``law()`` is :class:`_NumpyPath` of its law."""
+    import dataclasses
+
+    base = type(design)
+
+    class NumpyPathDesign(base):  # type: ignore[misc, valid-type]
+        def law(self) -> Any:
+            return _NumpyPath(base.law(self))
+
+    return NumpyPathDesign(**{f.name: getattr(design, f.name) for f in dataclasses.fields(design)})
 
 
 def _bench_jsbsim_xml(spec: Any, tp: Any, design: Any, cfg: Any, *, repeats: int,
@@ -168,9 +221,9 @@ def _bench_jsbsim_xml(spec: Any, tp: Any, design: Any, cfg: Any, *, repeats: int
     ac = load_aircraft_for(tp)
     cfg = replace(cfg, sample_every=sample_every)
     system = system_xml(design, ac, channel_of(design, ac), controller_hz=cfg.controller_hz, dt_s=tp.dt_s,
-                        u0=[tp.inputs[n] for n in design.triple.inputs],
-                        y0=[tp.outputs[n] for n in design.triple.outputs], ideal_model=None)
-    closed, bare, trim_bare, assemble, writes, paired = [], [], [], [], [], []
+                        u0=[tp.inputs[n] for n in design.plant.inputs],
+                        y0=[tp.outputs[n] for n in design.plant.outputs], ideal_model=None)
+    closed, bare, trim_bare, assemble, writes, paired, cpu_paired = [], [], [], [], [], [], []
     turb = spec.turbulence.properties() if cfg.turbulence is not None else {}
     with tempfile.TemporaryDirectory() as tmp:
         fly_jsbsim_xml(design, tp, replace(cfg, duration_s=1.0), system=system)  # warm-up
@@ -185,9 +238,11 @@ def _bench_jsbsim_xml(spec: Any, tp: Any, design: Any, cfg: Any, *, repeats: int
             closed.append(frames / run.metrics["loop_wall_s"])
             assemble.append(t1 - t0 - run.metrics["loop_wall_s"])
             writes.append(t2 - t1)
-            bare.append(_replay_rate(tp, turb, run, system.frames * sample_every))
+            wall, cpu = _replay_rate(tp, turb, run, system.frames * sample_every)
+            bare.append(wall)
             trim_bare.append(_bare_rate(tp, turb, frames))
             paired.append(closed[-1] / bare[-1])
+            cpu_paired.append(frames / run.metrics["loop_cpu_s"] / cpu)
     c, b, tb = statistics.median(closed), statistics.median(bare), statistics.median(trim_bare)
     w, a = statistics.median(writes), statistics.median(assemble)
     with_rec = frames / (frames / c + a + w)
@@ -205,6 +260,8 @@ def _bench_jsbsim_xml(spec: Any, tp: Any, design: Any, cfg: Any, *, repeats: int
         "ratio": statistics.median(paired),
         "ratio_of_medians": c / b,
         "ratios": paired,
+        "cpu_ratio": statistics.median(cpu_paired),
+        "cpu_ratios": cpu_paired,
         "trim_bare_steps_per_s": tb,
         "ratio_vs_trim_bare": c / tb,
         "assemble_s": a,
@@ -214,9 +271,10 @@ def _bench_jsbsim_xml(spec: Any, tp: Any, design: Any, cfg: Any, *, repeats: int
     }
 
 
-def _replay_rate(tp: Any, properties: dict[str, float], run: Any, frames: int) -> float:
-    """Frames per second of bare JSBSim replaying ``run``'s recorded commands open loop, each held
-    for ``frames`` frames (the frames between two recorded samples): the same flight."""
+def _replay_rate(tp: Any, properties: dict[str, float], run: Any, frames: int) -> tuple[float, float]:
+    """Frames per second (wall clock, process CPU clock) of bare JSBSim replaying ``run``'s recorded
+    commands open loop, each held for ``frames`` frames (the frames between two recorded samples): the
+    same flight."""
     from .flight.aircraft import load_aircraft
     from .flight.fdm import trimmed_session
 
@@ -229,7 +287,7 @@ def _replay_rate(tp: Any, properties: dict[str, float], run: Any, frames: int) -
     owner = [i for i, n in enumerate(run.inputs) for _ in ac.inputs[n].properties]
     U = [[row[i] + u0[i] for i in owner] for row in run.u.tolist()]
     run_fdm = session.fdm.run
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for row in U[:-1]:
         for set_value, value in zip(setters, row, strict=True):
             set_value(value)
@@ -239,7 +297,7 @@ def _replay_rate(tp: Any, properties: dict[str, float], run: Any, frames: int) -
         set_value(value)
     run_fdm()
     n = (len(U) - 1) * frames + 1
-    return n / (time.perf_counter() - t0)
+    return n / (time.perf_counter() - t0), n / (time.process_time() - c0)
 
 
 def _bare_rate(tp: Any, properties: dict[str, float], frames: int) -> float:
@@ -270,9 +328,14 @@ def _cmd_bench(args: argparse.Namespace) -> int:
                 f"(min {result['min_s']:.3f}, max {result['max_s']:.3f}); K(W) of the sliding matrix "
                 f"{result['K_W']:.4g}")
     else:
-        result = bench_closed_loop(duration_s=args.duration, repeats=args.repeats, controller=args.controller)
+        result = bench_closed_loop(duration_s=args.duration, repeats=args.repeats, controller=args.controller,
+                                   compare_numpy=args.compare_numpy)
         text = (f"{result['benchmark']}: closed loop {result['closed_loop_steps_per_s']:.0f} steps/s, bare JSBSim "
-                f"{result['bare_steps_per_s']:.0f} steps/s, ratio {result['ratio']:.2f}")
+                f"{result['bare_steps_per_s']:.0f} steps/s, ratio {result['ratio']:.2f} (CPU time: "
+                f"{result['cpu_ratio']:.2f})")
+        if args.compare_numpy:
+            text += (f"; the law through numpy instead of its straight-line form: ratio {result['numpy_ratio']:.2f} "
+                     f"(CPU time: {result['numpy_cpu_ratio']:.2f})")
     print(text)
     if args.json:
         print(json.dumps(result))
@@ -285,6 +348,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--design", action="store_true", help="time the static design of a 12x4x6 triple instead")
     p.add_argument("--controller", default="python", choices=["python", "jsbsim-xml"],
                    help="where the control law runs (closed-loop benchmark)")
+    p.add_argument("--compare-numpy", action="store_true",
+                   help="also fly the Python law through numpy (no straight-line fast path), alternately in one "
+                        "process")
     p.add_argument("--duration", type=float, default=30.0, help="seconds flown per closed-loop repeat")
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--json", action="store_true", help="also print the result as one JSON line (last line)")

@@ -44,6 +44,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .errors import DesignError
+from .smc.straight_line import Expr, Program, has_stage
 from .triple import DesignTriple
 
 if TYPE_CHECKING:
@@ -265,6 +266,31 @@ class IntegralLaw:
         if hook is not None:
             inner = hook(inner, excess, dt)
         return np.concatenate([xc[: self.k] + dz, inner])
+
+    def has_stage(self) -> bool:
+        """True when the inner law has a straight-line form (:mod:`flightsmc.smc.straight_line`), and
+        one of its ``clipped`` hook if it has a hook."""
+        inner_hook = getattr(self.inner, "clipped", None) is None or hasattr(self.inner, "clipped_stage")
+        return has_stage(self.inner) and inner_hook
+
+    def stage(self, prog: Program, y: Sequence[Expr], x: Sequence[Expr], tag: str, *,
+              control: bool = True) -> tuple[list[Expr], list[Expr], list[Expr]]:
+        """(u, s, ẋ_c) as a straight-line program: the inner law's on [y; z], ż = y_z."""
+        z, xi = list(x[: self.k]), list(x[self.k:])
+        u, s, xdot = self.inner.stage(prog, list(y) + z, xi, tag, control=control)
+        return u, s, [y[j] for j in self.selected] + list(xdot)
+
+    def clipped_stage(self, prog: Program, x: Sequence[Expr], excess: Sequence[Expr], dt: float) -> list[Expr]:
+        """:meth:`clipped` as a straight-line program: z + (T/T_t) G_z⁺ excess (G_z⁺ the pseudo-inverse
+        with the cut-off of :meth:`clipped`'s least squares), then the inner law's hook."""
+        share = 1.0 if self.tracking_time_s <= dt else dt / self.tracking_time_s
+        dz = prog.affine("clip_dz", [(np.linalg.pinv(self.G_z, rcond=1e-6), excess)])
+        z = [prog.let(f"clip_z{j}", prog.lin([(1.0, zj), (share, dzj)])) for j, (zj, dzj) in
+             enumerate(zip(x[: self.k], dz, strict=True))]
+        inner = list(x[self.k:])
+        if getattr(self.inner, "clipped", None) is not None:
+            inner = list(self.inner.clipped_stage(prog, inner, excess, dt))
+        return z + inner
 
 
 @dataclass(frozen=True)

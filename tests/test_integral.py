@@ -146,12 +146,18 @@ def test_integral_gain_of_lqi_is_minus_K_i(f16):
     np.testing.assert_allclose(d.law().G_z, -d.matrices["K_i"], rtol=1e-6, atol=1e-9)
 
 
-def test_export_refuses_integral_designs(f16):
+def test_export_writes_integral_designs_with_their_anti_windup(f16):
+    """The exported system flies the plant's signals, integrates z itself and back-calculates it from the
+    excess of each input (flown against the Python runner in tests/test_jsbsim_export.py)."""
     from flightsmc.flight.jsbsim_export import system_xml
 
     d = design(f16, "static", integral="theta", **F16_STATIC)
-    with pytest.raises(DesignError, match=r"integral action \(info.integral = \['theta'\]\) are not exported"):
-        system_xml(d, "f16", "longitudinal_att")
+    system = system_xml(d, "f16", "longitudinal_att")
+    P = system.prefix
+    assert system.outputs == f16.outputs and system.props["xc"] == [f"{P}/xc0"]
+    assert system.props["excess"] == [f"{P}/excess/elevator", f"{P}/excess/throttle"]
+    for prop in system.props["excess"]:
+        assert f"<p>{prop}</p>" in system.xml  # read by the anti-windup update
 
 
 @pytest.mark.parametrize("args, match", [

@@ -1,10 +1,12 @@
 """A design exported as a JSBSim <system> (export-jsbsim) and flown inside JSBSim (--controller jsbsim-xml).
 
-The f16 longitudinal scenario (scenarios/f16_longitudinal.py, channel longitudinal_att, 30 s, no
-turbulence) flown with the exported system must match the Python controller's run: every recorded
-output within 1 % of its range (issue: export as a JSBSim system). Measured on this machine: about
-1e-11 % for the static design, 1e-7 % for the order-1 compensator (round-off only: the system
-samples the measurements at the end of the previous frame, as the Python runner does).
+The f16 longitudinal scenario's flights (scenarios/f16_longitudinal.py, channel longitudinal_att, 30 s)
+flown with the exported system must match the Python controller's run: every recorded output within
+1 % of its range for the static design and its compensator (issue: export as a JSBSim system; measured
+about 1e-11 % and 1e-7 %), and within 1e-6 of its range for the observer-based designs, with integral
+action and anti-windup, in light turbulence (issue 12, item 7; measured about 2e-14). Round-off only:
+the system runs the law's own straight-line program (flightsmc.smc.straight_line), the one the Python
+runner executes, and samples the measurements at the end of the previous frame as the Python runner does.
 """
 
 import argparse
@@ -21,11 +23,12 @@ import pytest
 from flightsmc.design import SMCDesign, load_design
 from flightsmc.errors import DesignError, SimulationError
 from flightsmc.flight import jsbsim_export
-from flightsmc.flight.closed_loop import FlightConfig, fly
+from flightsmc.flight.closed_loop import Command, FlightConfig, Turbulence, fly
 from flightsmc.flight.jsbsim_export import export_system, system_xml
 from flightsmc.flight.jsbsim_runner import fly_jsbsim_xml, xml_session
 from flightsmc.flight.linearise import linearise
 from flightsmc.flight.trim import trim
+from flightsmc.methods import design as design_method
 from flightsmc.scenario import design_for, run_scenario
 
 pytestmark = pytest.mark.jsbsim
@@ -38,11 +41,28 @@ SPEC = f16_longitudinal.SPEC
 _PROBLEM = re.compile(r"(?<![\w/-])(warning|error)(?![\w/-])", re.IGNORECASE)
 
 
+#: The static design these tests were written for (the scenario's design until it became observer-based).
+STATIC = {"region": "re_max=-1,abs_max=10", "delta": 0.3}
+#: Issue 12's longitudinal flight: a q doublet of 0.05 rad/s (2 s each way, from 2 s), a V step of 10 ft/s at 15 s.
+ISSUE_COMMANDS = (Command("q", "doublet", 0.05, start_s=2.0, width_s=2.0), Command("V", "step", 10.0, start_s=15.0))
+
+
 @pytest.fixture(scope="module")
-def f16():
-    tp = trim(SPEC.aircraft, SPEC.design_point)
-    design = design_for(linearise(tp, SPEC.channel), method=SPEC.method, options=SPEC.design_options)
-    return tp, design
+def trim_point():
+    return trim(SPEC.aircraft, SPEC.design_point)
+
+
+@pytest.fixture(scope="module")
+def f16(trim_point):
+    return trim_point, design_for(linearise(trim_point, SPEC.channel), method="static", options=STATIC)
+
+
+@pytest.fixture(scope="module")
+def main_job(trim_point):
+    """The README main job's design: observer-based with integral action on theta and V."""
+    design = design_for(linearise(trim_point, SPEC.channel), method=SPEC.method, options=SPEC.design_options)
+    assert design.method == "observer" and design.info["integral"] == ["theta", "V"]
+    return design
 
 
 @pytest.fixture(scope="module")
@@ -110,8 +130,8 @@ def test_malformed_designs_are_refused_before_writing(f16, tmp_path):
         export_system(replace(design, triple=replace(design.triple, operating_point=short_y0)), out, "f16",
                       SPEC.channel)
     assert not out.exists()
-    with pytest.raises(DesignError, match="observer designs are not exported"):
-        export_system(replace(design, method="observer"), out, "f16", SPEC.channel)
+    with pytest.raises(DesignError, match="model_following designs are not exported"):
+        export_system(replace(design, method="model_following"), out, "f16", SPEC.channel)
     assert not out.exists()
     # Through the CLI: a design JSON with a wrong-size G_l is refused, nothing written.
     data = design.to_dict()
@@ -207,3 +227,65 @@ def test_sparse_sampling_matches_the_python_run(tmp_path):
     for i in range(py.y.shape[1]):
         span = max(float(np.ptp(py.y[:, i])), 1e-12)
         assert float(np.max(np.abs(xml.y[:, i] - py.y[:, i]))) <= 1e-6 * span
+
+
+def _assert_same_flight(a, b, *, tol=1e-6):
+    """The two runs end the same way at the same sample, and every recorded output, input, demand and
+    switching function is within ``tol`` of its range."""
+    assert a.end_reason == b.end_reason
+    assert a.t.shape == b.t.shape and np.array_equal(a.t, b.t)
+    for xa, xb, names in ((a.y, b.y, a.outputs), (a.u, b.u, a.inputs), (a.u_demand, b.u_demand, a.inputs)):
+        for i, name in enumerate(names):
+            span = float(np.ptp(xa[:, i]))
+            assert span > 0, name
+            assert float(np.max(np.abs(xa[:, i] - xb[:, i]))) <= tol * span, name
+    for i in range(a.s.shape[1]):  # s = S x_c stays at round-off for the observer laws: at least 1e-9 absolute
+        assert float(np.max(np.abs(a.s[:, i] - b.s[:, i]))) <= max(tol * float(np.ptp(a.s[:, i])), 1e-9), i
+    assert b.metrics["saturation_fraction"] == pytest.approx(a.metrics["saturation_fraction"])
+
+
+def test_observer_design_flown_in_jsbsim_matches_python(trim_point):
+    """The f16 ``longitudinal`` channel (q, V) with methods.design(triple, "observer") at M0.30/5000 ft.
+
+    This design does not fly issue 12's turbulent flight (it diverges after 1.6 s in light turbulence, in both
+    runners alike: what the issue's other items address); the exported law reproduces the Python run there up
+    to the divergence, and over 30 s of calm air with small commands, which it does fly.
+    """
+    design = design_method(linearise(trim_point, "longitudinal"), "observer")
+    assert design.method == "observer"
+    calm = FlightConfig(duration_s=30.0, controller_hz=60.0, tracked=("q", "V"),
+                        commands=(Command("q", "doublet", 0.005, start_s=2.0, width_s=2.0),
+                                  Command("V", "step", 1.0, start_s=15.0)))
+    python = fly(design, trim_point, calm)
+    assert python.end_reason == "completed"
+    _assert_same_flight(python, fly_jsbsim_xml(design, trim_point, calm))
+    light = replace(calm, commands=ISSUE_COMMANDS, turbulence=Turbulence.preset("light", seed=1))
+    _assert_same_flight(fly(design, trim_point, light), fly_jsbsim_xml(design, trim_point, light))
+
+
+def test_main_job_flown_in_jsbsim_matches_python(trim_point, main_job):
+    """Observer + integral action with anti-windup, light turbulence and the scenario's commands, 30 s; the
+    ideal model written by the host and inside JSBSim; and with the complementary airspeed filter."""
+    cfg = FlightConfig(duration_s=30.0, controller_hz=SPEC.controller_hz, commands=SPEC.commands,
+                       tracked=SPEC.tracked, turbulence=SPEC.turbulence)
+    python = fly(main_job, trim_point, cfg)
+    assert python.end_reason == "completed"
+    assert python.metrics["saturation_fraction"] > 0  # the limits clipped: the anti-windup ran
+    for reference in ("host", "xml"):
+        _assert_same_flight(python, fly_jsbsim_xml(main_job, trim_point, cfg, reference=reference))
+    filtered = replace(cfg, complementary={"V": 0.1})
+    run = fly(main_job, trim_point, filtered)
+    assert np.max(np.abs(run.u - python.u)) > 1e-3  # the filter changes the flight ...
+    _assert_same_flight(run, fly_jsbsim_xml(main_job, trim_point, filtered))  # ... in both runners alike
+
+
+def test_integral_action_on_the_static_design_flown_in_jsbsim_matches_python(f16):
+    tp, static = f16
+    # Sliding poles left of -0.5 (tests/test_integral.py: at -1 the integral modes ride the elevator rate limit).
+    design = design_method(static.plant, "static", integral="theta,V", region="re_max=-0.5,abs_max=10", delta=0.3,
+                           flight_tuning=False)
+    cfg = FlightConfig(duration_s=30.0, controller_hz=SPEC.controller_hz, commands=SPEC.commands,
+                       tracked=SPEC.tracked, turbulence=SPEC.turbulence)
+    python = fly(design, tp, cfg)
+    assert python.end_reason == "completed" and python.metrics["saturation_fraction"] > 0
+    _assert_same_flight(python, fly_jsbsim_xml(design, tp, cfg))

@@ -4,18 +4,20 @@ The exported system computes, in JSBSim's own flight-control loop, the same law 
 (:mod:`flightsmc.flight.closed_loop`) computes: the sliding-mode law in deviation coordinates
 about a trim, model following of the output error through a discrete ideal model (thesis §7.3.1),
 and each input's rate and position limits. Everything is arithmetic on properties, written as
-``<fcs_function>`` components (sums of products with the matrices as literals, ``sqrt`` for the
-norms, ``min``/``max`` for the limits); the states (ideal model, compensator) are discrete and
-updated once per controller period, so they reproduce the Python zero-order-hold stepping::
+``<fcs_function>`` components. The law itself is its straight-line program
+(:mod:`flightsmc.smc.straight_line`: sums of products with the matrices as literals, ``sqrt`` for
+the norms), the very program the Python runner executes as generated Python, with the same
+operations in the same order; its states (compensator, observer, integrals) and the ideal model's
+are discrete and updated once per controller period, as the Python zero-order-hold stepping does::
 
     target = y0 + C x_m,  base = u0 + L_x x_m + L_r r      reference block (eq. 7.2, 7.4)
-    e   = target - scale * y                 output error y_m - (scale y - y0)
-    v   = [x_c; e]                           (x_c only for a compensator design)
-    s   = F v,  g = G_l v                    (eq. 4.14, 4.76; eq. 5.6, 5.20)
-    c   = rho(v) / (||s|| + delta)           (eq. 4.80 over eq. 2.33)
-    u_e = -(FCB)^-1 (g + c s)
+    e   = target - scale * y                 output error y_m - (scale y - y0); a complementary-filtered
+                                             airspeed enters as its estimate V_i + d (P/cf/<output>/*)
+    u_e, s = law(e, x_c)                     static (eq. 4.76), compensator (eq. 5.20), observer
+                                             (eq. 6.10, 6.14, 6.22), each with integral action (z in x_c)
     u   = min(max(base - u_e, u_prev - R T, lo), u_prev + R T, hi)   written to the input properties
-    x_c <- Ad x_c + Bd e                     Heun step of x_c' = H x_c + D e with e held
+    x_c <- x_c + (T/2)(k1 + k2)              Heun step with e held: k1 = x_c'(e, x_c), k2 = x_c'(e, x_c + T k1)
+    z   <- z + (T/T_t) G_z^+ excess          anti-windup of integral action, excess = (base - u_e) - u
     x_m <- Phi x_m + Gamma r                 exact ZOH step of the ideal model
 
 Properties (prefix ``P``, default ``flightsmc/<channel>``): ``P/enable`` (0/1, default 0:
@@ -24,8 +26,9 @@ switched out, the system writes nothing and its states hold), ``P/trim/y0/<outpu
 ``P/ref/<output>`` (the pilot's demand on each tracked output, a deviation in that output's unit);
 computed: ``P/target/<output>``, ``P/base/<input>`` (plain properties holding the trim when the
 system has no ideal model: a host may then write the ideal trajectory there itself),
-``P/e/<output>``, ``P/s<i>``, ``P/g<i>``, ``P/c``, ``P/ue/<input>``, ``P/cmd/<input>``,
-``P/xm<i>``, ``P/xc<i>`` (write 0 to the states to reset them).
+``P/e/<output>``, ``P/s<i>``, ``P/ue/<input>``, ``P/cmd/<input>``, ``P/excess/<input>`` (a law with
+anti-windup), the law's intermediates ``P/law/*``, ``P/xm<i>``, ``P/xc<i>`` (write 0 to the states to
+reset them, and 0 to ``P/cf/<output>/primed`` to restart a complementary filter).
 
 Timing. The law channel runs once every ``frames`` JSBSim frames (``P/phase`` counts frames
 while enabled; the law runs on the first frame of each period) and writes the commands before the
@@ -38,19 +41,20 @@ after the propagator of its frame but before the auxiliary computations (airspee
 factor), which therefore already hold their previous-frame values. ``sampling="fcs"`` reads the
 properties as the FCS sees them (fresher body rates and attitude, one frame less latency).
 
-Not exported: the methods whose registry entry says why (:data:`flightsmc.methods.METHODS`), sensor noise, bias
-and actuator lag.
+Not exported: the methods whose registry entry says why (:data:`flightsmc.methods.METHODS`), sensor noise, bias,
+actuator lag and effectiveness.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import re
 import shutil
 import xml.etree.ElementTree as ET
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -60,6 +64,20 @@ import numpy as np
 from ..design import SMCDesign, load_design
 from ..errors import AircraftError, DesignError, SimulationError
 from ..methods import method
+from ..smc.laws import StaticSMCLaw
+from ..smc.straight_line import (
+    Expr,
+    IfLe,
+    Lin,
+    Max,
+    Prod,
+    Program,
+    Quot,
+    Sqrt,
+    clipped_program,
+    has_stage,
+    period_program,
+)
 from .aircraft import Aircraft, load_aircraft
 
 __all__ = [
@@ -91,37 +109,57 @@ def _safe(name: str) -> str:
     return name if re.match(r"[A-Za-z_]", name) else "_" + name
 
 
-def _lin(terms: Sequence[tuple[float, str]], const: float = 0.0, *, factor: str | None = None) -> str:
-    """Function XML for ``const + Σ coef * prop`` (``* factor`` inside each product when given);
-    zero coefficients are dropped, unit ones written without a product."""
-    parts = []
-    for coef, prop in terms:
-        coef = float(coef)
-        if coef == 0.0:
-            continue
-        if factor is None and coef == 1.0:
-            parts.append(f"<p>{prop}</p>")
-        else:
-            extra = f"<p>{factor}</p>" if factor is not None else ""
-            c = "" if coef == 1.0 else f"<v>{_num(coef)}</v>"
-            parts.append(f"<product>{c}{extra}<p>{prop}</p></product>")
-    if const != 0.0 or not parts:
-        parts.append(f"<v>{_num(const)}</v>")
-    return parts[0] if len(parts) == 1 else "<sum>" + "".join(parts) + "</sum>"
+def _lin(terms: Sequence[tuple[float, str]], const: float = 0.0) -> str:
+    """Function XML for ``Σ coef * prop + const`` on property names (zero coefficients dropped, unit
+    ones written without a product)."""
+    return _xml_expr(Program.lin(terms, const), str)
 
 
-def _pruned(M: Any) -> np.ndarray:
-    """M with entries below 1e-13 of its largest set to 0 (round-off of structural zeros, e.g. the
-    off-diagonal of (FCB)^-1 = I under F2 = B2^-1): fewer terms, the same sums to double precision."""
-    M = np.array(M, dtype=float)
-    big = float(np.max(np.abs(M))) if M.size else 0.0
-    M[np.abs(M) <= 1e-13 * big] = 0.0
-    return M
+def _xml_expr(e: Expr, prop: Callable[[str], str]) -> str:
+    """JSBSim function XML of a straight-line expression (:mod:`flightsmc.smc.straight_line`): the same
+    operations in the same order as its Python source (``<sum>``, ``<product>`` fold left to right)."""
+    if isinstance(e, str):
+        return f"<p>{prop(e)}</p>"
+    if isinstance(e, float):
+        return f"<v>{_num(e)}</v>"
+    if isinstance(e, Lin):
+        parts = []
+        for coef, t in e.terms:
+            body = _xml_expr(t, prop)
+            parts.append(body if coef == 1.0 else f"<product><v>{_num(coef)}</v>{body}</product>")
+        if e.const != 0.0:
+            parts.append(f"<v>{_num(e.const)}</v>")
+        return parts[0] if len(parts) == 1 else "<sum>" + "".join(parts) + "</sum>"
+    if isinstance(e, Prod):
+        return "<product>" + "".join(_xml_expr(f, prop) for f in e.factors) + "</product>"
+    if isinstance(e, Quot):
+        return f"<quotient>{_xml_expr(e.num, prop)}{_xml_expr(e.den, prop)}</quotient>"
+    if isinstance(e, Sqrt):
+        return f"<sqrt>{_xml_expr(e.arg, prop)}</sqrt>"
+    if isinstance(e, Max):
+        return "<max>" + "".join(_xml_expr(a, prop) for a in e.args) + "</max>"
+    if isinstance(e, IfLe):
+        return (f"<ifthen><le>{_xml_expr(e.a, prop)}{_xml_expr(e.b, prop)}</le>{_xml_expr(e.then, prop)}"
+                f"{_xml_expr(e.other, prop)}</ifthen>")
+    raise DesignError(f"internal error: not a straight-line expression: {e!r}")  # pragma: no cover
 
 
-def _sqrt_sum_sq(props: Sequence[str]) -> str:
-    squares = "".join(f"<product><p>{p}</p><p>{p}</p></product>" for p in props)
-    return f"<sqrt>{squares}</sqrt>" if len(props) == 1 else f"<sqrt><sum>{squares}</sum></sqrt>"
+def _property_namer(base: str, inputs: Mapping[str, str], rename: Mapping[str, str]) -> Callable[[str], str]:
+    """Property of a program variable: an input's own, a renamed output's, else ``base/<name>``."""
+    def prop(name: str) -> str:
+        return inputs.get(name) or rename.get(name) or f"{base}/{name}"
+    return prop
+
+
+def _program_components(assignments: Sequence[tuple[str, Expr]], prop: Callable[[str], str]) -> list[str]:
+    """One ``<fcs_function>`` per assignment, in order."""
+    return [_function(prop(name), _xml_expr(e, prop)) for name, e in assignments]
+
+
+def _name_of(e: Expr) -> str:
+    if not isinstance(e, str):  # pragma: no cover - next states are always assigned names or the state itself
+        raise DesignError(f"internal error: a next state is not a variable: {e!r}")
+    return e
 
 
 def _function(name: str, body: str, outputs: Sequence[str] = ()) -> str:
@@ -150,11 +188,14 @@ class ExportedSystem:
     tracked : tuple of str
         Outputs with a reference property ``P/ref/<name>`` (empty without an ideal model).
     props : dict of str to str or list
-        ``s``, ``demand``, ``cmd``, ``ue``, ``e``, ``xm``, ``xc``, ``ref``, ``y0``, ``u0``:
-        the property names, in signal order.
+        ``s``, ``cmd``, ``ue``, ``e``, ``xm``, ``xc``, ``ref``, ``y0``, ``u0``, ``target``, ``base``
+        (and ``excess`` for a law with anti-windup): the property names, in signal order;
+        ``sample`` {key: end-of-frame copy}, ``complementary`` {output: {part: property}}.
     ideal_model : object or None
         The :class:`~flightsmc.ideal_model.IdealModel` compiled in.
     sampling : str
+    complementary : dict of str to float
+        The complementary airspeed filters compiled in (output -> crossover [rad/s]).
     """
 
     xml: str
@@ -169,6 +210,7 @@ class ExportedSystem:
     props: Mapping[str, Any] = field(default_factory=dict)
     ideal_model: Any = None
     sampling: str = "frame_end"
+    complementary: Mapping[str, float] = field(default_factory=dict)
 
     def write(self, path: str | Path) -> Path:
         """Write :attr:`xml` to ``path`` (parents created)."""
@@ -179,10 +221,7 @@ class ExportedSystem:
 
 
 def _check_fits(design: SMCDesign, ac: Aircraft, channel: str) -> None:
-    if design.info.get("integral"):
-        raise DesignError(f"designs with integral action (info.integral = {list(design.info['integral'])}) are not "
-                          "exported in this version; fly them with --controller python")
-    triple = design.triple
+    triple = design.plant  # without integral-action states and outputs
     op = triple.operating_point or {}
     other = op.get("aircraft")
     if other is not None and other != ac.name:
@@ -200,25 +239,46 @@ def _check_fits(design: SMCDesign, ac: Aircraft, channel: str) -> None:
                               f"{'input' if key == 'u0' else 'output'}), got {value!r}")
 
 
-def _law_parts(design: SMCDesign) -> dict[str, Any]:
-    """The law's matrices for the XML, validated by the design's own runtime law."""
+def _law_of(design: SMCDesign) -> Any:
+    """The design's runtime law, checked for the XML: a method that exports, finite numbers, a
+    bounded ρ and a boundary layer δ > 0."""
     refusal = method(design.method).exports
     if refusal is not None:
         raise DesignError(refusal)
     law = design.law()  # DesignError on a missing matrix or a wrong shape
-    if design.method == "static":
-        static, H, D = law, np.zeros((0, 0)), np.zeros((0, design.triple.p))
-    else:
-        static, H, D = law.static, np.asarray(law.H, float), np.asarray(law.D, float)
-    for name, M in (("F", static.F), ("G_l", static.G_l), ("(FCB)^-1", static.FCB_inv), ("H", H), ("D", D)):
-        if not np.all(np.isfinite(M)):
-            raise DesignError(f"matrices.{name} has non-finite entries")
-    kKg = static.k * static.K_g
-    if not kKg < 1.0:
-        raise DesignError(f"k K_g = {kKg:.3g} >= 1: rho of eq. 4.80 is unbounded; lower gains.K_g")
-    if not static.delta > 0:
-        raise DesignError(f"gains.delta must be > 0 for the boundary layer of eq. 2.33, got {static.delta}")
-    return {"static": static, "H": H, "D": D}
+    if not has_stage(law):
+        raise DesignError(f"the {design.method} law has no straight-line form to export; fly it with "
+                          "--controller python")
+    for name, value in _numbers(law):
+        if not np.all(np.isfinite(value)):
+            raise DesignError(f"the runtime law's {name} has non-finite entries: check the design's matrices and gains")
+    for part in _parts(law):
+        if isinstance(part, StaticSMCLaw) and not part.k * part.K_g < 1.0:
+            raise DesignError(f"k K_g = {part.k * part.K_g:.3g} >= 1: rho of eq. 4.80 is unbounded; lower gains.K_g")
+    if not law.delta > 0:
+        raise DesignError(f"gains.delta must be > 0 for the boundary layer of eq. 2.33, got {law.delta}")
+    return law
+
+
+def _parts(law: Any) -> list[Any]:
+    """The law and the laws it wraps (``inner`` of integral action, ``static`` of a compensator)."""
+    out = [law]
+    for attr in ("inner", "static"):
+        sub = getattr(law, attr, None)
+        if sub is not None:
+            out += _parts(sub)
+    return out
+
+
+def _numbers(law: Any) -> list[tuple[str, np.ndarray]]:
+    """(name, array) of every matrix and gain of the law and the laws it wraps."""
+    found = []
+    for part in _parts(law):
+        for f in dataclasses.fields(part):
+            value = getattr(part, f.name)
+            if isinstance(value, (np.ndarray, float, int)) and not isinstance(value, bool):
+                found.append((f.name, np.asarray(value, dtype=float)))
+    return found
 
 
 def _dt_of(design: SMCDesign, ac: Aircraft, dt_s: float | None) -> float:
@@ -232,8 +292,8 @@ def _dt_of(design: SMCDesign, ac: Aircraft, dt_s: float | None) -> float:
 def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, controller_hz: float = 100.0,
                dt_s: float | None = None, u0: Sequence[float] | None = None, y0: Sequence[float] | None = None,
                ideal_model: Any = "lqr", tracked: Sequence[str] | None = None, prefix: str | None = None,
-               sampling: str = "frame_end") -> ExportedSystem:
-    """The JSBSim ``<system>`` of a static or compensator design (see the module docstring).
+               sampling: str = "frame_end", complementary: Mapping[str, float] | None = None) -> ExportedSystem:
+    """The JSBSim ``<system>`` of a design (see the module docstring).
 
     Parameters
     ----------
@@ -255,6 +315,10 @@ def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, con
     prefix : str, optional
         Property prefix (default ``flightsmc/<channel>``).
     sampling : {"frame_end", "fcs"}
+    complementary : mapping of output name to float, optional
+        Airspeed outputs the law reads through the complementary filter of this crossover [rad/s]
+        (:class:`~flightsmc.flight.closed_loop.ComplementaryAirspeed`); default: the design's own
+        ``info["complementary"]``; ``{}``: none.
 
     Raises
     ------
@@ -266,8 +330,8 @@ def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, con
 
     ac = load_aircraft(aircraft)
     _check_fits(design, ac, channel)
-    parts = _law_parts(design)
-    triple = design.triple
+    law = _law_of(design)
+    triple = design.plant  # the signals flown; the law integrates any integral-action states itself
     if sampling not in _SAMPLINGS:
         raise DesignError(f"sampling must be one of {list(_SAMPLINGS)}, got {sampling!r}")
     if not (math.isfinite(controller_hz) and controller_hz > 0):
@@ -298,20 +362,22 @@ def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, con
                               f"the design's triple has p={triple.p}, m={triple.m}")
     elif ideal_model is not None:
         raise DesignError(f"ideal_model must be 'lqr', an IdealModel or None, got {ideal_model!r}")
+    if complementary is None:
+        complementary = dict(design.info.get("complementary") or {})
+    program, law_u, law_s, x_next = period_program(law, T, [f"y{j}" for j in range(triple.p)],
+                                                   [f"x{i}" for i in range(law.n_xc)])
 
     outs = [_safe(n) for n in triple.outputs]
     ins = [_safe(n) for n in triple.inputs]
-    static, H, D = parts["static"], parts["H"], parts["D"]
-    q = H.shape[0]
+    n_xc = law.n_xc
     m = triple.m
     props: dict[str, Any] = {
-        "e": [f"{P}/e/{o}" for o in outs], "s": [f"{P}/s{i}" for i in range(m)],
-        "g": [f"{P}/g{i}" for i in range(m)], "c": f"{P}/c",
+        "e": [f"{P}/e/{o}" for o in outs], "s": [f"{P}/s{i}" for i in range(len(law_s))],
         "ue": [f"{P}/ue/{n}" for n in ins], "cmd": [f"{P}/cmd/{n}" for n in ins],
-        "xc": [f"{P}/xc{i}" for i in range(q)],
+        "xc": [f"{P}/xc{i}" for i in range(n_xc)],
         "y0": [f"{P}/trim/y0/{o}" for o in outs], "u0": [f"{P}/trim/u0/{n}" for n in ins],
         "target": [f"{P}/target/{o}" for o in outs], "base": [f"{P}/base/{n}" for n in ins],
-        "xm": [], "ref": [], "sample": {},
+        "xm": [], "ref": [], "sample": {}, "complementary": {},
     }
     decl: list[tuple[str, float]] = [(f"{P}/enable", 0.0), (f"{P}/phase", 0.0)]
     decl += list(zip(props["y0"], y0, strict=True)) + list(zip(props["u0"], u0, strict=True))
@@ -336,44 +402,39 @@ def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, con
             terms += [(model.L_r[i, j], props["ref"][j]) for j in range(nq)]
             comps.append(_function(props["base"][i], _lin(terms)))
     # Measurements: the property, or its end-of-previous-frame copy (sampler channel below).
-    measured = []
-    sampler = []
-    for name, o in zip(triple.outputs, outs, strict=True):
-        prop = ac.outputs[name].property
+    sampler: list[str] = []
+
+    def measured(prop: str, key: str) -> str:
         if sampling == "frame_end" and _PROPAGATE_OWNED.match(prop):
-            copy = f"{P}/sample/{o}"
-            props["sample"][name] = copy
-            sampler.append(f'  <pure_gain name="{copy}">\n   <input>{prop}</input>\n   <gain>1.0</gain>\n'
-                           '  </pure_gain>')
-            measured.append(copy)
-        else:
-            measured.append(prop)
+            copy = f"{P}/sample/{key}"
+            if key not in props["sample"]:
+                props["sample"][key] = copy
+                sampler.append(f'  <pure_gain name="{copy}">\n   <input>{prop}</input>\n   <gain>1.0</gain>\n'
+                               '  </pure_gain>')
+            return copy
+        return prop
+
     scales = [ac.outputs[n].scale for n in triple.outputs]
-    # e = target - scale y  (= y_m - (scale y - y0))
-    for i in range(triple.p):
-        comps.append(_function(props["e"][i], _lin([(1.0, props["target"][i]), (-scales[i], measured[i])])))
-    v = props["xc"] + props["e"]
-    F, G = _pruned(static.F), _pruned(static.G_l)
-    for i in range(m):
-        comps.append(_function(props["s"][i], _lin(list(zip(F[i], v, strict=True)))))
-    for i in range(m):
-        comps.append(_function(props["g"][i], _lin(list(zip(G[i], v, strict=True)))))
-    kKg = static.k * static.K_g
-    KfFC, KaFC = static.K_f * static.FC_norm, static.K_a * static.FC_norm
-    rho_terms = []
-    if kKg:
-        rho_terms.append(f"<product><v>{_num(kKg / (1 - kKg))}</v>{_sqrt_sum_sq(props['g'])}</product>")
-    if KfFC:
-        rho_terms.append(f"<product><v>{_num(KfFC / (1 - kKg))}</v>{_sqrt_sum_sq(v)}</product>")
-    rho_terms.append(f"<v>{_num(KaFC / (1 - kKg))}</v>")
-    rho = rho_terms[0] if len(rho_terms) == 1 else "<sum>" + "".join(rho_terms) + "</sum>"
-    comps.append(_function(props["c"], f"<quotient>{rho}<sum>{_sqrt_sum_sq(props['s'])}"
-                                        f"<v>{_num(static.delta)}</v></sum></quotient>"))
-    M = _pruned(-np.asarray(static.FCB_inv, float))
-    for i in range(m):
-        body = _lin(list(zip(M[i], props["g"], strict=True)))
-        cs = _lin(list(zip(M[i], props["s"], strict=True)), factor=props["c"])
-        comps.append(_function(props["ue"][i], f"<sum>{body}{cs}</sum>"))
+    # e = target - scale y  (= y_m - (scale y - y0)); a complementary-filtered airspeed enters as its estimate.
+    filtered = _complementary_components(triple, ac, P, complementary, T, measured, props, decl, comps)
+    for i, name in enumerate(triple.outputs):
+        y_i = filtered.get(name)
+        y_term = (-1.0, y_i) if y_i is not None else (-scales[i], measured(ac.outputs[name].property, outs[i]))
+        comps.append(_function(props["e"][i], _lin([(1.0, props["target"][i]), y_term])))
+    # The law (stage a), its Heun step (stage b) and, after the limits, its anti-windup hook: one
+    # straight-line program (flightsmc.smc.straight_line), the one the Python runner executes.
+    names = {**{f"y{j}": e for j, e in enumerate(props["e"])}, **{f"x{i}": x for i, x in enumerate(props["xc"])}}
+    rename = {}
+    for outputs, targets in ((law_u, props["ue"]), (law_s, props["s"])):
+        for e, target in zip(outputs, targets, strict=True):
+            if isinstance(e, str) and e not in names and e not in rename:
+                rename[e] = target
+    prop = _property_namer(f"{P}/law", names, rename)
+    comps += _program_components(program.live(law_u + law_s + x_next), prop)
+    for outputs, targets in ((law_u, props["ue"]), (law_s, props["s"])):
+        for e, target in zip(outputs, targets, strict=True):
+            if prop(e) != target if isinstance(e, str) else True:
+                comps.append(_function(target, _xml_expr(e, prop)))
     # u = min(max(base - u_e, u_prev - R T, lo), u_prev + R T, hi), u_prev the input as it stands.
     for i, name in enumerate(triple.inputs):
         spec = ac.inputs[name]
@@ -382,12 +443,25 @@ def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, con
                 f"<difference><p>{prev}</p><v>{_num(step)}</v></difference><v>{_num(spec.min)}</v></max>"
                 f"<sum><p>{prev}</p><v>{_num(step)}</v></sum><v>{_num(spec.max)}</v></min>")
         comps.append(_function(props["cmd"][i], body, spec.properties))
-    # Discrete state updates (after the law: it used the states of this period).
-    if q:
-        TH = T * H
-        Ad = np.eye(q) + TH + 0.5 * TH @ TH
-        Bd = T * (np.eye(q) + 0.5 * TH) @ D
-        comps += _discrete_update(props["xc"], Ad, Bd, props["e"], f"{P}/xc-next")
+    # The law's state after the period (after the law: it used this period's), through the anti-windup
+    # hook when the law has one: excess = (base - u_e) - cmd, zero unless a limit clipped.
+    final = list(x_next)
+    hook = clipped_program(law, T, [_name_of(e) for e in x_next], [f"excess{i}" for i in range(m)]) if n_xc else None
+    if hook is not None:
+        props["excess"] = [f"{P}/excess/{n}" for n in ins]
+        for i in range(m):
+            comps.append(_function(props["excess"][i], f"<difference><difference><p>{props['base'][i]}</p>"
+                                                     f"<p>{props['ue'][i]}</p></difference><p>{props['cmd'][i]}</p>"
+                                                     "</difference>"))
+        names.update({f"excess{i}": x for i, x in enumerate(props["excess"])})
+        hook_prog, final = hook
+        clash = {n for n, _ in hook_prog.assignments} & {n for n, _ in program.assignments}
+        if clash:  # pragma: no cover - a bug in a law's straight-line form
+            raise DesignError(f"internal error: the anti-windup program reuses the names {sorted(clash)}")
+        comps += _program_components(hook_prog.live(final), prop)
+    for i, e in enumerate(final):
+        if e != f"x{i}":  # a state that does not move needs no update
+            comps.append(_function(props["xc"][i], _xml_expr(e, prop)))
     if model is not None:
         Phi, Gamma = model.discretise(T)
         comps += _discrete_update(props["xm"], Phi, Gamma, props["ref"], f"{P}/xm-next")
@@ -429,7 +503,45 @@ def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, con
     return ExportedSystem(xml=xml, name=name, prefix=P, enable=f"{P}/enable", frames=frames, period_s=T,
                           inputs=tuple(triple.inputs), outputs=tuple(triple.outputs),
                           tracked=() if model is None else tuple(model.tracked), props=props,
-                          ideal_model=model, sampling=sampling)
+                          ideal_model=model, sampling=sampling,
+                          complementary={k: float(v) for k, v in complementary.items()})
+
+
+def _complementary_components(triple: Any, ac: Aircraft, P: str, spec: Mapping[str, float], T: float,
+                               measured: Callable[[str, str], str], props: dict[str, Any],
+                               decl: list[tuple[str, float]], comps: list[str]) -> dict[str, str]:
+    """Components of the complementary airspeed filters of ``spec`` (output -> crossover [rad/s]), as
+    :class:`~flightsmc.flight.closed_loop.ComplementaryAirspeed` steps them once a period::
+
+        V_a = (scale y - y0) + y0,   V_i = |v_NED|,   d <- d + (1 - e^{-w T}) (V_a - V_i - d)  (d = V_a - V_i
+        at the first period: ``P/cf/<out>/primed`` is 0 until then),   estimate = V_i + d
+
+    Returns {output: the property of its estimate}, which the law reads instead of the air data.
+    """
+    from .closed_loop import _FLIGHT_PROPS, ComplementaryAirspeed
+
+    found = {}
+    for name, crossover in spec.items():
+        f = ComplementaryAirspeed.for_output(triple, ac, name, float(crossover), T)  # SimulationError on a bad spec
+        o = _safe(name)
+        cf = {k: f"{P}/cf/{o}/{k}" for k in ("airspeed", "inertial", "diff", "d", "primed", "estimate")}
+        props["complementary"][name] = cf
+        decl += [(cf["d"], 0.0), (cf["primed"], 0.0)]
+        y_meas = measured(ac.outputs[name].property, o)
+        y0 = props["y0"][f.index]
+        dy = _lin([(ac.outputs[name].scale, y_meas), (-1.0, y0)])
+        comps.append(_function(cf["airspeed"], f"<sum>{dy}<p>{y0}</p></sum>"))
+        vel = [measured(_FLIGHT_PROPS[k], k) for k in ("vn", "ve", "vd")]
+        comps.append(_function(cf["inertial"], "<sqrt><sum>" + "".join(f"<product><p>{v}</p><p>{v}</p></product>"
+                                                                       for v in vel) + "</sum></sqrt>"))
+        comps.append(_function(cf["diff"], f"<difference><p>{cf['airspeed']}</p><p>{cf['inertial']}</p></difference>"))
+        step = f"<sum><p>{cf['d']}</p><product><v>{_num(f.gain)}</v><difference><p>{cf['diff']}</p><p>{cf['d']}</p>" \
+               "</difference></product></sum>"
+        comps.append(_function(cf["d"], f"<ifthen><p>{cf['primed']}</p>{step}<p>{cf['diff']}</p></ifthen>"))
+        comps.append(_function(cf["primed"], "<v>1.0</v>"))
+        comps.append(_function(cf["estimate"], f"<sum><p>{cf['inertial']}</p><p>{cf['d']}</p></sum>"))
+        found[name] = cf["estimate"]
+    return found
 
 
 def _discrete_update(x: Sequence[str], Ad: np.ndarray, Bd: np.ndarray, w: Sequence[str], tmp: str) -> list[str]:
@@ -536,7 +648,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``export-jsbsim`` to the ``flightsmc`` parser."""
     p = sub.add_parser("export-jsbsim", help="write a design as a JSBSim <system> (flies inside JSBSim)")
-    p.add_argument("design", type=Path, help="design JSON (flightsmc.design/1), static or compensator")
+    p.add_argument("design", type=Path, help="design JSON (flightsmc.design/1): static, compensator or observer, "
+                   "with or without integral action")
     p.add_argument("--aircraft", required=True, help="catalogue name or TOML path")
     p.add_argument("--channel", required=True)
     p.add_argument("-o", "--output", type=Path, required=True, help="system XML to write")

@@ -7,7 +7,8 @@ touched), switches it in and runs JSBSim. The law, the ideal model and the limit
 JSBSim; Python only writes the pilot's reference when it changes (piecewise-constant commands) and
 samples the signals for the record once per controller period. The result is a
 :class:`~flightsmc.flight.closed_loop.FlightRun` like the Python runner's, with
-``metrics["loop_wall_s"]``, the wall time of the flight loop alone.
+``metrics["loop_wall_s"]`` and ``metrics["loop_cpu_s"]``, the wall and process CPU time of the flight
+loop alone.
 """
 
 from __future__ import annotations
@@ -128,9 +129,7 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
     if reference not in ("host", "xml"):
         raise SimulationError(f"reference must be 'host' or 'xml', got {reference!r}")
     check_signal_maps(cfg, triple)
-    if (design.info.get("complementary") if cfg.complementary is None else cfg.complementary):
-        raise SimulationError("the complementary airspeed filter is not modelled by the exported JSBSim system; fly "
-                              "with the Python controller (--controller python)")
+    complementary = dict((design.info.get("complementary") if cfg.complementary is None else cfg.complementary) or {})
     for what, mapping, none in (("sensor_noise", cfg.sensor_noise, 0.0), ("sensor_bias", cfg.sensor_bias, 0.0),
                                 ("actuator_tau_s", cfg.actuator_tau_s, 0.0), ("actuator_gain", cfg.actuator_gain, 1.0)):
         if any(float(v) != none for v in mapping.values()):
@@ -142,7 +141,11 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
                                             setup.model)
     if system is None:
         system = system_xml(design, ac, channel_of(design, ac), controller_hz=cfg.controller_hz, dt_s=dt,
-                            u0=u0.tolist(), y0=y0.tolist(), ideal_model=model if reference == "xml" else None)
+                            u0=u0.tolist(), y0=y0.tolist(), ideal_model=model if reference == "xml" else None,
+                            complementary=complementary)
+    if dict(system.complementary) != complementary:
+        raise SimulationError(f"the system was exported with the complementary filters {dict(system.complementary)} "
+                              f"but the flight asks for {complementary}; export it with the flight's")
     if (system.ideal_model is not None) != (reference == "xml" and model is not None):
         raise SimulationError(f"reference={reference!r} needs a system exported "
                               f"{'with' if reference == 'xml' else 'without'} an ideal model")
@@ -192,7 +195,7 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
     ks: list[int] = []
     last_w: list[float] | None = None
     s.set(system.enable, 1.0)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for k in range(n_steps + 1):
         if k % every and k != n_steps:
             # An unrecorded period: the law runs inside JSBSim; Python writes the reference only
@@ -217,7 +220,7 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
         rec_a.append(period(last_w, 1 if k == n_steps else frames))
         rec_b.append(v)
         ks.append(k)
-    loop_wall = time.perf_counter() - t0
+    loop_wall, loop_cpu = time.perf_counter() - t0, time.process_time() - c0
     s.set(system.enable, 0.0)
 
     n_all = len(rec_b)
@@ -245,6 +248,7 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
     run = assemble_run(buf, trim_point, triple, limits, delta, events, end_reason, tracked, controller_hz=1.0 / T)
     run.metrics["controller"] = "jsbsim-xml"
     run.metrics["loop_wall_s"] = loop_wall
+    run.metrics["loop_cpu_s"] = loop_cpu
     last_k = ks[-1] if ks else 0
     run.metrics["jsbsim_frames"] = last_k * frames + (1 if end_reason == "completed" else frames)
     return run

@@ -41,7 +41,7 @@ Design procedure:
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -57,6 +57,7 @@ from ..sampled import DEFAULT_CONTROLLER_HZ, SampledRequirement, SurfaceLawTempl
 from ..triple import DesignTriple
 from .laws import StaticSMCLaw, check_matched_bound, reaching_k
 from .static import DEFAULT_MAX_POLE, StaticOptions, closed_loop_matrix, design_N
+from .straight_line import Expr, Program
 
 __all__ = [
     "CompensatorOptions",
@@ -573,6 +574,13 @@ class CompensatorSMCLaw:
         """ẋ_c = H x_c + D y (eq. 5.2)."""
         xc = np.zeros(self.n_xc) if xc is None else np.asarray(xc, float)
         return self.H @ xc + self.D @ np.asarray(y, float)
+
+    def stage(self, prog: Program, y: Sequence[Expr], x: Sequence[Expr], tag: str, *,
+              control: bool = True) -> tuple[list[Expr], list[Expr], list[Expr]]:
+        """(u, s, ẋ_c) as a straight-line program (:mod:`flightsmc.smc.straight_line`): the static law
+        on ỹ = [x_c; y] and ẋ_c = H x_c + D y."""
+        u, s, _ = self.static.stage(prog, list(x) + list(y), [], tag) if control else ([], [], [])
+        return u, s, prog.affine(f"{tag}xd", [(self.H, x), (self.D, y)])
 
 
 def runtime_law(triple: DesignTriple, matrices: Mapping[str, np.ndarray],

@@ -9,6 +9,10 @@ wraps a law for sampled use (zero-order hold) and owns its state. Two optional m
 - ``clipped(x_c, excess, dt) -> x_c``: the law's state after a period in which ``excess`` (its
   demanded minus the applied plant input, after position and rate limits) was not applied:
   back-calculation anti-windup of integrators, or an estimator fed the input actually applied.
+
+A law may also describe itself as a straight-line program (``stage``, and ``clipped_stage`` for its
+hook; :mod:`flightsmc.smc.straight_line`): :meth:`Controller.list_stepper` then runs it as generated
+Python on floats, and :mod:`flightsmc.flight.jsbsim_export` writes the same program as JSBSim functions.
 """
 
 from __future__ import annotations
@@ -21,18 +25,10 @@ from typing import Any, Protocol
 import numpy as np
 
 from ..errors import DesignError, SimulationError
+from .straight_line import Expr, Prod, Program, clipped_program, has_stage, period_program, python_function
 
-__all__ = ["ControlLaw", "StaticSMCLaw", "Controller", "boundary_layer_unit", "matvec_source", "reaching_k",
+__all__ = ["ControlLaw", "StaticSMCLaw", "Controller", "boundary_layer_unit", "reaching_k",
            "check_matched_bound"]
-
-
-def matvec_source(M: np.ndarray, x: Sequence[str], out: str) -> list[str]:
-    """Lines of Python assigning ``out{i} = Σ_j M[i, j] * x[j]`` with M's entries as literals."""
-    lines = []
-    for i, row in enumerate(np.asarray(M, dtype=float)):
-        terms = " + ".join(f"{float(a)!r} * {v}" for a, v in zip(row, x, strict=True)) or "0.0"
-        lines.append(f"    {out}{i} = {terms}")
-    return lines
 
 
 def reaching_k(FC: np.ndarray, FCB: np.ndarray) -> float:
@@ -157,30 +153,35 @@ class StaticSMCLaw:
         """A static law has no state."""
         return np.zeros(0)
 
+    def stage(self, prog: Program, y: Sequence[Expr], x: Sequence[Expr], tag: str, *,
+              control: bool = True) -> tuple[list[Expr], list[Expr], list[Expr]]:
+        """The law as a straight-line program (:mod:`flightsmc.smc.straight_line`): (u, s, ẋ = []) at y.
+
+        s = F y, g = G_l y, ρ of eq. 4.80, c = ρ/(‖s‖ + δ), u = -(FCB)⁻¹ (g + c s).
+        """
+        s = prog.affine(f"{tag}s", [(self.F, y)])
+        g = prog.affine(f"{tag}g", [(self.G_l, y)])
+        kKg, KfFC, KaFC = self.k * self.K_g, self.K_f * self.FC_norm, self.K_a * self.FC_norm
+        num = prog.lin([(kKg, prog.norm(f"{tag}ng", g) if kKg else 0.0),
+                        (KfFC, prog.norm(f"{tag}ny", y) if KfFC else 0.0)], KaFC)
+        rho = prog.let(f"{tag}rho", prog.quot(num, 1.0 - kKg))
+        c = prog.let(f"{tag}c", prog.quot(rho, prog.lin([(1.0, prog.norm(f"{tag}ns", s))], float(self.delta))))
+        w = [prog.let(f"{tag}w{i}", prog.lin([(1.0, gi), (1.0, Prod((c, si)))]))
+             for i, (gi, si) in enumerate(zip(g, s, strict=True))]
+        return prog.affine(f"{tag}u", [(-self.FCB_inv, w)]), s, []
+
     def list_law(self) -> Callable[[Sequence[float]], tuple[list[float], list[float]]]:
         """The law as straight-line Python on floats: ``law(y) -> (u, s)`` as lists.
 
         For the sampled loop of the JSBSim runner, where m and p are a handful and numpy's
-        per-call overhead (≈1 µs a call) costs more than the arithmetic: the matrices are
-        written into generated source as constants (see :func:`matvec_source`), the same law
-        as :meth:`u` to round-off.
+        per-call overhead (≈1 µs a call) costs more than the arithmetic: :meth:`stage` printed as
+        Python with the matrices as constants (:func:`~flightsmc.smc.straight_line.python_function`),
+        the same law as :meth:`u` to round-off.
         """
-        m, p = self.F.shape
-        ys = [f"y{j}" for j in range(p)]
-        lines = ["def law(y):", f"    {', '.join(ys)}{',' if p == 1 else ''} = y"]
-        lines += matvec_source(self.F, ys, "s")
-        lines += matvec_source(self.G_l, ys, "g")
-        sq = lambda names: " + ".join(f"{v} * {v}" for v in names)  # noqa: E731
-        ss, gs = [f"s{i}" for i in range(m)], [f"g{i}" for i in range(m)]
-        kKg, KfFC, KaFC = self.k * self.K_g, self.K_f * self.FC_norm, self.K_a * self.FC_norm
-        lines.append(f"    rho = ({kKg!r} * sqrt({sq(gs)}) + {KfFC!r} * sqrt({sq(ys)}) + {KaFC!r}) / {1.0 - kKg!r}")
-        lines.append(f"    c = rho / (sqrt({sq(ss)}) + {float(self.delta)!r})")
-        lines += [f"    w{i} = g{i} + c * s{i}" for i in range(m)]
-        lines += matvec_source(-self.FCB_inv, [f"w{i}" for i in range(m)], "u")
-        lines.append(f"    return [{', '.join(f'u{i}' for i in range(m))}], [{', '.join(ss)}]")
-        namespace: dict[str, Any] = {"sqrt": math.sqrt}
-        exec("\n".join(lines), namespace)  # noqa: S102 - source built above from float constants only
-        return namespace["law"]
+        prog = Program()
+        ys = [f"y{j}" for j in range(self.p)]
+        u, s, _ = self.stage(prog, ys, [], "")
+        return python_function(prog, [ys], [u, s])
 
     def u_and_s(self, y: np.ndarray, xc: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(u, s) in one pass: the same law as :meth:`u`, with the small-vector work fused for
@@ -220,23 +221,51 @@ class Controller:
                                   f"{1.0 / period:g} or design it at controller_hz={1.0 / dt:g}")
         self.law = law
         self.dt = float(dt)
-        self.xc = np.zeros(law.n_xc)
+        self.xc: Any = np.zeros(law.n_xc)
+        self._list_clipped: Callable[[Any, Sequence[float]], list[float]] | None = None
 
     def reset(self) -> None:
         """Zero the law's state."""
         self.xc = np.zeros(self.law.n_xc)
+        if self._list_clipped is not None:
+            self.xc = self.xc.tolist()
 
     def clipped(self, excess: Sequence[float]) -> None:
         """Tell the law that ``excess`` (demanded minus applied input) was not applied this period."""
+        if self._list_clipped is not None:
+            self.xc = self._list_clipped(self.xc, excess)
+            return
         hook = getattr(self.law, "clipped", None)
         if hook is not None:
-            self.xc = hook(self.xc, np.asarray(excess, dtype=float), self.dt)
+            self.xc = hook(np.asarray(self.xc, dtype=float), np.asarray(excess, dtype=float), self.dt)
 
     def list_stepper(self) -> Callable[[Sequence[float]], tuple[list[float], list[float]]]:
-        """``step`` on lists of floats (fast path of laws with ``list_law``; numpy otherwise)."""
+        """``step`` on lists of floats: the fast path of a law with a straight-line form
+        (``list_law`` of a static law; ``stage`` of a dynamic one, :func:`~flightsmc.smc.straight_line.period_program`,
+        its ``clipped`` hook too); numpy otherwise.
+
+        With a dynamic law's straight-line form the state :attr:`xc` is a list of floats from here on
+        (and :meth:`clipped` runs the hook's straight-line form); the period is the same as :meth:`step`'s
+        to round-off.
+        """
         make = getattr(self.law, "list_law", None)
         if make is not None and self.law.n_xc == 0:
             return make()
+        if has_stage(self.law):
+            n, p = self.law.n_xc, self.law.p
+            ys, xs, es = [f"y{j}" for j in range(p)], [f"x{i}" for i in range(n)], [f"e{i}" for i in range(self.law.m)]
+            prog, u, s, x_next = period_program(self.law, self.dt, ys, xs)
+            period = python_function(prog, [ys, xs], [u, s, x_next], name="period")
+            hook = clipped_program(self.law, self.dt, xs, es)
+            if hook is not None:
+                self._list_clipped = python_function(hook[0], [xs, es], [hook[1]], name="clipped")
+            self.xc = [float(v) for v in self.xc]
+
+            def fast(y: Sequence[float]) -> tuple[list[float], list[float]]:
+                u, s, self.xc = period(y, self.xc)
+                return u, s
+
+            return fast
 
         def step(y: list[float]) -> tuple[list[float], list[float]]:
             u, s = self.step(np.asarray(y, dtype=float))
@@ -246,6 +275,7 @@ class Controller:
 
     def step(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Compute (u, s) from the sampled y, then advance the state by one period."""
+        self.xc = np.asarray(self.xc, dtype=float)
         discrete = getattr(self.law, "discrete_step", None)
         if discrete is not None:
             u, s, self.xc = discrete(y, self.xc, self.dt)

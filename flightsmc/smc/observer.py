@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -51,6 +51,7 @@ from ..design import SMCDesign
 from ..errors import DesignError, FlightSmcError, RegionError, StructureError
 from ..robust import DEFAULT_REGION, PoleRegion, place_state_feedback, robustness_measures
 from ..triple import DesignTriple
+from .straight_line import Expr, IfLe, Max, Prod, Program, Quot, Sqrt
 
 __all__ = [
     "DEFAULT_MAX_POLE",
@@ -771,6 +772,44 @@ class ObserverSMCLaw:
         u, nu, ey, _ = self._evaluate(y, xc)
         return self.A @ xc + self.B @ u + self.L @ ey - self.K @ nu
 
+    def stage(self, prog: Program, y: Sequence[Expr], x: Sequence[Expr], tag: str, *,
+              control: bool = True) -> tuple[list[Expr], list[Expr], list[Expr]]:
+        """The law as a straight-line program (:mod:`flightsmc.smc.straight_line`): (u, s, x̃') at (y, x̃).
+
+        With r = ρ σ/(‖σ‖ + δ) = -ν (eq. 6.10): u = -(SB)⁻¹(G_l x̃ + S L e_y) - (SB)⁻¹ S K r (eq. 6.22) and
+        x̃' = A x̃ + B u + L e_y + K r (eq. 6.14a); ρ = K_f ‖y‖ + K_γ, or with K_g > 0 the fixed point of
+        eq. 6.6 as :meth:`_evaluate` solves it. Without ``control`` (only x̃' is wanted: Heun's second
+        stage) and with K_g = 0, u is folded into x̃' = (A + B G_x) x̃ + (L + B G_e) e_y + (K - B M) r,
+        fewer terms where B has few nonzero rows.
+        """
+        ey = prog.affine(f"{tag}ey", [(np.eye(self.p), y), (-self.C, x)])
+        sig = prog.affine(f"{tag}sig", [(self.K2T_P2, ey)])
+        den = prog.let(f"{tag}den", prog.lin([(1.0, prog.norm(f"{tag}nsig", sig))], self.delta))
+        Gx, Ge = -self.SB_inv @ self.G_l, -self.SB_inv @ self.S @ self.L
+        if not control and self.K_g == 0.0:
+            w = prog.let(f"{tag}w", prog.quot(prog.lin([(self.K_f, prog.norm(f"{tag}ny", y) if self.K_f else 0.0)],
+                                                       self.K_gamma), den))
+            r = [prog.let(f"{tag}r{i}", Prod((w, si))) for i, si in enumerate(sig)]
+            B = self.B
+            folded = [(self.A + B @ Gx, x), (self.L + B @ Ge, ey), (self.K - B @ self.M, r)]
+            return [], [], prog.affine(f"{tag}xd", folded)
+        ul = prog.affine(f"{tag}ul", [(Gx, x), (Ge, ey)])
+        c = prog.lin([(self.K_f, prog.norm(f"{tag}ny", y) if self.K_f else 0.0)], self.K_gamma)
+        if self.K_g == 0.0:
+            w = prog.let(f"{tag}w", prog.quot(c, den))  # ρ / (‖σ‖ + δ)
+            r = [prog.let(f"{tag}r{i}", Prod((w, si))) for i, si in enumerate(sig)]
+        else:
+            v = [prog.let(f"{tag}v{i}", Quot(si, den)) for i, si in enumerate(sig)]
+            b = prog.affine(f"{tag}b", [(self.M, v)])
+            rho = prog.let(f"{tag}rho", _rho_fixed_point_expr(prog, tag, prog.let(f"{tag}c", c), self.K_g, ul, b))
+            r = [prog.let(f"{tag}r{i}", Prod((rho, vi))) for i, vi in enumerate(v)]
+        mr = prog.affine(f"{tag}mr", [(self.M, r)])
+        u = [prog.let(f"{tag}u{i}", prog.lin([(1.0, a), (-1.0, b)]))
+             for i, (a, b) in enumerate(zip(ul, mr, strict=True))]
+        s = prog.affine(f"{tag}s", [(self.S, x)])
+        xdot = prog.affine(f"{tag}xd", [(self.A, x), (self.B, u), (self.L, ey), (self.K, r)])
+        return u, s, xdot
+
 
 def _rho_fixed_point(c: float, g: float, a: np.ndarray, b: np.ndarray) -> float:
     """The ρ >= c with ρ = c + g‖a - ρ b‖ (unique when g‖b‖ < 1).
@@ -790,6 +829,18 @@ def _rho_fixed_point(c: float, g: float, a: np.ndarray, b: np.ndarray) -> float:
     qb = c - g2 * ab
     disc = max(qb * qb - qa * (c * c - g2 * aa), 0.0)
     return (qb + math.sqrt(disc)) / qa
+
+
+def _rho_fixed_point_expr(prog: Program, tag: str, c: Expr, g: float, a: Sequence[Expr], b: Sequence[Expr]) -> Expr:
+    """:func:`_rho_fixed_point` as a straight-line expression (both branches, the one taken evaluated)."""
+    dot = lambda name, p, q: prog.let(name, prog.lin([(1.0, Prod((pi, qi))) for pi, qi in zip(p, q, strict=True)]))  # noqa: E731
+    bb, ab, aa = dot(f"{tag}bb", b, b), dot(f"{tag}ab", a, b), dot(f"{tag}aa", a, a)
+    g2 = g * g
+    qa = prog.let(f"{tag}qa", prog.lin([(-g2, bb)], 1.0))
+    qb = prog.let(f"{tag}qb", prog.lin([(1.0, c), (-g2, ab)]))
+    disc = Max((prog.lin([(1.0, Prod((qb, qb))), (-1.0, Prod((qa, prog.lin([(1.0, Prod((c, c))), (-g2, aa)]))))]), 0.0))
+    outside = Quot(prog.lin([(1.0, c), (g, Sqrt(aa))]), Max((prog.lin([(-g, Sqrt(bb))], 1.0), 1e-3)))
+    return IfLe(qa, 1e-12, outside, Quot(prog.lin([(1.0, qb), (1.0, Sqrt(disc))]), qa))
 
 
 def _mat(matrices: Mapping[str, Any], name: str, shape: tuple[int, int]) -> np.ndarray:
