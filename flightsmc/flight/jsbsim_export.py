@@ -76,6 +76,8 @@ from ..smc.straight_line import (
     Sqrt,
     clipped_program,
     has_stage,
+    inlined,
+    names_in,
     period_program,
 )
 from .aircraft import Aircraft, load_aircraft
@@ -126,7 +128,10 @@ def _xml_expr(e: Expr, prop: Callable[[str], str]) -> str:
         parts = []
         for coef, t in e.terms:
             body = _xml_expr(t, prop)
-            parts.append(body if coef == 1.0 else f"<product><v>{_num(coef)}</v>{body}</product>")
+            if coef == -1.0 and isinstance(t, str):
+                parts.append(f"<p>-{prop(t)}</p>")  # JSBSim reads -x exactly (the property's sign)
+            else:
+                parts.append(body if coef == 1.0 else f"<product><v>{_num(coef)}</v>{body}</product>")
         if e.const != 0.0:
             parts.append(f"<v>{_num(e.const)}</v>")
         return parts[0] if len(parts) == 1 else "<sum>" + "".join(parts) + "</sum>"
@@ -154,6 +159,25 @@ def _property_namer(base: str, inputs: Mapping[str, str], rename: Mapping[str, s
 def _program_components(assignments: Sequence[tuple[str, Expr]], prop: Callable[[str], str]) -> list[str]:
     """One ``<fcs_function>`` per assignment, in order."""
     return [_function(prop(name), _xml_expr(e, prop)) for name, e in assignments]
+
+
+def _in_place(order: Sequence[tuple[str, Expr]], x_next: Sequence[Expr], final: Sequence[Expr]) -> dict[str, int]:
+    """The names of ``order`` (assignments in execution order) that can be written straight into state ``i``'s
+    property: each of x_i's successors (its next state, then the anti-windup's) once no later assignment reads
+    x_i or an earlier successor."""
+    later: list[set[str]] = [set() for _ in range(len(order) + 1)]
+    for p in range(len(order) - 1, -1, -1):
+        later[p] = later[p + 1] | names_in(order[p][1])
+    at = {name: p for p, (name, _) in enumerate(order)}
+    found = {}
+    for i, chain in enumerate(zip(x_next, final, strict=True)):
+        held = {f"x{i}"}
+        for n in dict.fromkeys(chain):  # the next state, then the hook's (when it differs)
+            if not isinstance(n, str) or n not in at or held & later[at[n] + 1]:
+                break
+            found[n] = i
+            held.add(n)
+    return found
 
 
 def _name_of(e: Expr) -> str:
@@ -424,16 +448,26 @@ def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, con
     # The law (stage a), its Heun step (stage b) and, after the limits, its anti-windup hook: one
     # straight-line program (flightsmc.smc.straight_line), the one the Python runner executes.
     names = {**{f"y{j}": e for j, e in enumerate(props["e"])}, **{f"x{i}": x for i, x in enumerate(props["xc"])}}
-    rename = {}
+    hook = clipped_program(law, T, [_name_of(e) for e in x_next], [f"excess{i}" for i in range(m)]) if n_xc else None
+    hook_prog, final = hook if hook is not None else (Program(), list(x_next))
+    clash = {n for n, _ in hook_prog.assignments} & {n for n, _ in program.assignments}
+    if clash:  # pragma: no cover - a bug in a law's straight-line form
+        raise DesignError(f"internal error: the anti-windup program reuses the names {sorted(clash)}")
+    step_live = inlined(program.live(law_u + law_s + x_next), law_u + law_s + x_next)
+    hook_live = inlined(hook_prog.live(final), final)
+    rename = {n: props["xc"][i] for n, i in _in_place(step_live + hook_live, x_next, final).items()}
     for outputs, targets in ((law_u, props["ue"]), (law_s, props["s"])):
         for e, target in zip(outputs, targets, strict=True):
             if isinstance(e, str) and e not in names and e not in rename:
                 rename[e] = target
+    if hook is not None:
+        props["excess"] = [f"{P}/excess/{n}" for n in ins]
+        names.update({f"excess{i}": x for i, x in enumerate(props["excess"])})
     prop = _property_namer(f"{P}/law", names, rename)
-    comps += _program_components(program.live(law_u + law_s + x_next), prop)
+    comps += _program_components(step_live, prop)
     for outputs, targets in ((law_u, props["ue"]), (law_s, props["s"])):
         for e, target in zip(outputs, targets, strict=True):
-            if prop(e) != target if isinstance(e, str) else True:
+            if not isinstance(e, str) or prop(e) != target:
                 comps.append(_function(target, _xml_expr(e, prop)))
     # u = min(max(base - u_e, u_prev - R T, lo), u_prev + R T, hi), u_prev the input as it stands.
     for i, name in enumerate(triple.inputs):
@@ -443,24 +477,14 @@ def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, con
                 f"<difference><p>{prev}</p><v>{_num(step)}</v></difference><v>{_num(spec.min)}</v></max>"
                 f"<sum><p>{prev}</p><v>{_num(step)}</v></sum><v>{_num(spec.max)}</v></min>")
         comps.append(_function(props["cmd"][i], body, spec.properties))
-    # The law's state after the period (after the law: it used this period's), through the anti-windup
-    # hook when the law has one: excess = (base - u_e) - cmd, zero unless a limit clipped.
-    final = list(x_next)
-    hook = clipped_program(law, T, [_name_of(e) for e in x_next], [f"excess{i}" for i in range(m)]) if n_xc else None
-    if hook is not None:
-        props["excess"] = [f"{P}/excess/{n}" for n in ins]
-        for i in range(m):
-            comps.append(_function(props["excess"][i], f"<difference><difference><p>{props['base'][i]}</p>"
-                                                     f"<p>{props['ue'][i]}</p></difference><p>{props['cmd'][i]}</p>"
-                                                     "</difference>"))
-        names.update({f"excess{i}": x for i, x in enumerate(props["excess"])})
-        hook_prog, final = hook
-        clash = {n for n, _ in hook_prog.assignments} & {n for n, _ in program.assignments}
-        if clash:  # pragma: no cover - a bug in a law's straight-line form
-            raise DesignError(f"internal error: the anti-windup program reuses the names {sorted(clash)}")
-        comps += _program_components(hook_prog.live(final), prop)
+    # The anti-windup hook (excess = (base - u_e) - cmd, zero unless a limit clipped), then the states not
+    # already written in place by the program (each next state replaces its state once nothing reads it).
+    for i, excess in enumerate(props.get("excess", [])):
+        comps.append(_function(excess, f"<difference><difference><p>{props['base'][i]}</p><p>{props['ue'][i]}</p>"
+                                       f"</difference><p>{props['cmd'][i]}</p></difference>"))
+    comps += _program_components(hook_live, prop)
     for i, e in enumerate(final):
-        if e != f"x{i}":  # a state that does not move needs no update
+        if prop(_name_of(e)) != props["xc"][i]:
             comps.append(_function(props["xc"][i], _xml_expr(e, prop)))
     if model is not None:
         Phi, Gamma = model.discretise(T)

@@ -27,9 +27,10 @@ advanced by the two-stage Heun step with y held; :func:`clipped_program` the hoo
 
 from __future__ import annotations
 
+import functools
 import keyword
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -38,7 +39,7 @@ import numpy as np
 from ..errors import DesignError
 
 __all__ = ["PRUNE", "Expr", "Lin", "Prod", "Quot", "Sqrt", "Max", "IfLe", "Program", "pruned", "period_program",
-           "clipped_program", "python_function", "python_expr", "has_stage"]
+           "clipped_program", "python_function", "python_expr", "has_stage", "names_in", "inlined"]
 
 #: Matrix entries at or below this fraction of the matrix's largest are written as structural zeros.
 PRUNE = 1e-13
@@ -206,6 +207,65 @@ def _children(e: Expr) -> tuple[Expr, ...]:
     return ()
 
 
+def inlined(assignments: Sequence[tuple[str, Expr]], keep: Iterable[Expr]) -> list[tuple[str, Expr]]:
+    """``assignments`` with every name read exactly once, and not in ``keep`` (the names read outside them),
+    substituted into its one reader: the same expression trees, hence the same operations, in fewer
+    assignments (a JSBSim component each)."""
+    uses: dict[str, int] = {}
+    for e in [*keep, *(e for _, e in assignments)]:
+        for name in _reads(e):
+            uses[name] = uses.get(name, 0) + 1
+    kept_names = set().union(*(names_in(e) for e in keep)) if keep else set()
+    subst: dict[str, Expr] = {}
+    out = []
+    for name, e in assignments:
+        e = _substituted(e, subst)
+        if uses.get(name, 0) == 1 and name not in kept_names:
+            subst[name] = e
+        else:
+            out.append((name, e))
+    return out
+
+
+def _reads(e: Expr) -> list[str]:
+    """Every name ``e`` reads, once per read."""
+    found, stack = [], [e]
+    while stack:
+        e = stack.pop()
+        if isinstance(e, str):
+            found.append(e)
+        else:
+            stack.extend(_children(e))
+    return found
+
+
+def _substituted(e: Expr, subst: Mapping[str, Expr]) -> Expr:
+    if isinstance(e, str):
+        return subst.get(e, e)
+    if isinstance(e, float) or not subst:
+        return e
+    if isinstance(e, Lin):
+        return Lin(tuple((c, _substituted(t, subst)) for c, t in e.terms), e.const)
+    if isinstance(e, Prod):
+        return Prod(tuple(_substituted(f, subst) for f in e.factors))
+    if isinstance(e, Quot):
+        return Quot(_substituted(e.num, subst), _substituted(e.den, subst))
+    if isinstance(e, Sqrt):
+        return Sqrt(_substituted(e.arg, subst))
+    if isinstance(e, Max):
+        return Max(tuple(_substituted(a, subst) for a in e.args))
+    if isinstance(e, IfLe):
+        return IfLe(*(_substituted(v, subst) for v in (e.a, e.b, e.then, e.other)))
+    raise DesignError(f"internal error: not a straight-line expression: {e!r}")  # pragma: no cover
+
+
+def names_in(e: Expr) -> set[str]:
+    """The variable names expression ``e`` reads."""
+    found: set[str] = set()
+    _mark(e, found)
+    return found
+
+
 def _mark(e: Expr, names: set[str]) -> None:
     """Adds the names ``e`` refers to to ``names``."""
     stack = [e]
@@ -305,9 +365,17 @@ def python_function(prog: Program, args: Sequence[Sequence[str]], returns: Seque
     for i, names in enumerate(args):
         if names:
             lines.append(f"    {', '.join(names)}, = a{i}")
-    lines += [f"    {target} = {python_expr(e)}" for target, e in prog.live([e for r in returns for e in r])]
+    outputs = [e for r in returns for e in r]
+    lines += [f"    {target} = {python_expr(e)}" for target, e in inlined(prog.live(outputs), outputs)]
     outs = ["[" + ", ".join(python_expr(e) for e in r) + "]" for r in returns]
     lines.append("    return " + (outs[0] if len(outs) == 1 else ", ".join(outs)))
+    return _compiled("\n".join(lines), name)
+
+
+@functools.lru_cache(maxsize=64)
+def _compiled(source: str, name: str) -> Callable[..., Any]:
+    """The function ``name`` defined by ``source`` (compiled once per source: every flight of a design
+    builds the same program, and the functions hold no state)."""
     namespace: dict[str, Any] = {"sqrt": math.sqrt, "max": max}
-    exec("\n".join(lines), namespace)  # noqa: S102 - source built above from float literals and fixed names
+    exec(source, namespace)  # noqa: S102 - source built by python_function from float literals and fixed names
     return namespace[name]
