@@ -3,7 +3,10 @@
 ``flightsmc bench`` flies the f16 longitudinal scenario with its SMC and in-memory recording on
 and reports its JSBSim step rate as a ratio to bare JSBSim flying the same flight (the run's
 commands replayed open loop into the same model), paired run by run in the same process; the
-``.rrd`` write is timed apart (``recording_write_s``) and folded in as ``with_recording_ratio``.
+``.rrd`` write is timed apart (``recording_write_s``) and folded in as ``with_recording_ratio``. Every ratio is
+also measured on the process's CPU clock (``cpu_ratio``), which a shared machine disturbs less than the wall
+clock; ``--compare-numpy`` flies the Python law through numpy too (``numpy_*``), without its straight-line
+fast path, alternately in the same process.
 ``flightsmc bench --design`` times the static design of a 12-state, 4-input,
 6-output triple with three stable invariant zeros (so that Kimura–Davison holds on its working
 triple).

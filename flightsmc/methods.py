@@ -116,7 +116,7 @@ METHODS: dict[str, Method] = {
                model_following.ModelFollowingOptions, model_following.design_model_following,
                model_following.runtime_law,
                "model_following designs are not exported in this version: export the regulating design "
-               "(static or compensator); the exported system follows its own ideal model",
+               "(static, compensator or observer); the exported system follows its own ideal model",
                "never (ask for it by name)", nested="static",
                integral="model_following integrates the errors already (W1 = diag(g (s + a)/s), §7.3.2); "
                         "--integral applies to static, compensator and observer"),

@@ -245,22 +245,15 @@ def _assert_same_flight(a, b, *, tol=1e-6):
 
 
 def test_observer_design_flown_in_jsbsim_matches_python(trim_point):
-    """The f16 ``longitudinal`` channel (q, V) with methods.design(triple, "observer") at M0.30/5000 ft.
-
-    This design does not fly issue 12's turbulent flight (it diverges after 1.6 s in light turbulence, in both
-    runners alike: what the issue's other items address); the exported law reproduces the Python run there up
-    to the divergence, and over 30 s of calm air with small commands, which it does fly.
-    """
+    """The f16 ``longitudinal`` channel (q, V) with methods.design(triple, "observer") at M0.30/5000 ft, flown
+    30 s in light turbulence with issue 12's commands."""
     design = design_method(linearise(trim_point, "longitudinal"), "observer")
-    assert design.method == "observer"
-    calm = FlightConfig(duration_s=30.0, controller_hz=60.0, tracked=("q", "V"),
-                        commands=(Command("q", "doublet", 0.005, start_s=2.0, width_s=2.0),
-                                  Command("V", "step", 1.0, start_s=15.0)))
-    python = fly(design, trim_point, calm)
+    assert design.method == "observer" and not design.info.get("integral")
+    cfg = FlightConfig(duration_s=30.0, controller_hz=60.0, tracked=("q", "V"), commands=ISSUE_COMMANDS,
+                       turbulence=Turbulence.preset("light", seed=1))
+    python = fly(design, trim_point, cfg)
     assert python.end_reason == "completed"
-    _assert_same_flight(python, fly_jsbsim_xml(design, trim_point, calm))
-    light = replace(calm, commands=ISSUE_COMMANDS, turbulence=Turbulence.preset("light", seed=1))
-    _assert_same_flight(fly(design, trim_point, light), fly_jsbsim_xml(design, trim_point, light))
+    _assert_same_flight(python, fly_jsbsim_xml(design, trim_point, cfg))
 
 
 def test_main_job_flown_in_jsbsim_matches_python(trim_point, main_job):
