@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 from .errors import FlightSmcError
 
@@ -24,14 +25,22 @@ _COMMAND_MODULES = (
     "flightsmc.flight.jsbsim_export",
     "flightsmc.campaign",
     "flightsmc.scenario",
+    "flightsmc.viewer",
 )
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line on stderr (exit 2), like every other error."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every registered sub-command."""
     import importlib
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="flightsmc",
         description="Robust output-feedback sliding-mode flight control (design, simulate, fly).",
     )
@@ -44,7 +53,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the process exit status."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # a usage error (one line, status 2) or --help (status 0)
+        return exc.code if isinstance(exc.code, int) else 0
     try:
         return int(args.func(args) or 0)
     except FlightSmcError as exc:

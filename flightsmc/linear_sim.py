@@ -107,8 +107,23 @@ def run_metrics(t: np.ndarray, y: np.ndarray, u: np.ndarray, s: np.ndarray, *, d
     }
 
 
+#: Evaluations of the closed-loop right-hand side after which a simulation is abandoned (a few
+#: seconds of work; a nominal run needs a few thousand, delta = 1e-9 about 10^4).
+MAX_EVALUATIONS = 200_000
+
+
+#: Most controller periods a sampled simulation steps through (a few minutes of work at most).
+MAX_SAMPLED_STEPS = 2_000_000
+
+
+class _BudgetExceededError(Exception):
+    def __init__(self, t: float) -> None:
+        self.t = t
+
+
 def simulate_linear(law: Any, plant: DesignTriple, x0: Any, *, duration: float = 10.0,
-                    n_samples: int = 2001, rtol: float = 1e-7, atol: float = 1e-10) -> LinearRun:
+                    n_samples: int = 2001, rtol: float = 1e-7, atol: float = 1e-10,
+                    max_evaluations: int = MAX_EVALUATIONS) -> LinearRun:
     """Simulate ẋ = A x + B u, y = C x under ``law`` (a :class:`~flightsmc.smc.laws.ControlLaw`).
 
     Parameters
@@ -123,6 +138,10 @@ def simulate_linear(law: Any, plant: DesignTriple, x0: Any, *, duration: float =
         Simulated time [s].
     n_samples : int
         Samples of the returned time series.
+    max_evaluations : int
+        Bound on the work: the integration stops with an error after this many evaluations of
+        the closed loop (a discontinuous or nearly discontinuous law, delta -> 0, is otherwise
+        stepped through indefinitely).
 
     A discrete-time law (``discrete_step``, e.g. the LQG baselines) is run sampled at its own period
     (:func:`simulate_sampled`) and reported on the same sample grid.
@@ -130,7 +149,8 @@ def simulate_linear(law: Any, plant: DesignTriple, x0: Any, *, duration: float =
     Raises
     ------
     SimulationError
-        If the plant does not match the law or x0 has the wrong size or is not finite.
+        If the plant does not match the law or x0 has the wrong size or is not finite, or the
+        integration exceeds ``max_evaluations``.
     """
     if getattr(law, "discrete_step", None) is not None:
         return _sampled_as_linear_run(law, plant, x0, duration=duration)
@@ -147,7 +167,12 @@ def simulate_linear(law: Any, plant: DesignTriple, x0: Any, *, duration: float =
     n, nc = plant.n, law.n_xc
     limit = DIVERGENCE_FACTOR * max(float(np.linalg.norm(x0)), 1.0)
 
+    evaluations = [0]
+
     def rhs(_t: float, z: np.ndarray) -> np.ndarray:
+        evaluations[0] += 1
+        if evaluations[0] > max_evaluations:
+            raise _BudgetExceededError(_t)
         x, xc = z[:n], z[n:]
         y = C @ x
         u = law.u(y, xc)
@@ -159,8 +184,15 @@ def simulate_linear(law: Any, plant: DesignTriple, x0: Any, *, duration: float =
     blow_up.terminal = True  # type: ignore[attr-defined]
     z0 = np.concatenate([x0, np.zeros(nc)])
     t_eval = np.linspace(0.0, duration, n_samples)
-    sol = solve_ivp(rhs, (0.0, duration), z0, method="LSODA", t_eval=t_eval, rtol=rtol, atol=atol,
-                    events=blow_up)
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):  # a diverging run is reported as diverged
+            sol = solve_ivp(rhs, (0.0, duration), z0, method="LSODA", t_eval=t_eval, rtol=rtol, atol=atol,
+                            events=blow_up)
+    except _BudgetExceededError as exc:
+        raise SimulationError(
+            f"the simulation needed more than {max_evaluations} evaluations of the closed loop by t = {exc.t:.4g} s "
+            f"of {duration:g} s: the law is too stiff to integrate (boundary layer delta = "
+            f"{getattr(law, 'delta', '?')}); raise gains.delta or shorten the duration") from None
     diverged = sol.status != 0 or (sol.t_events[0].size > 0) or not np.all(np.isfinite(sol.y))
     t = sol.t
     X = sol.y[:n].T
@@ -285,6 +317,9 @@ def sampled_linear_run(law: Any, plant: DesignTriple, x0: Any, *, hz: float, dur
     """
     if not (np.isfinite(hz) and hz > 0):
         raise SimulationError(f"controller rate must be a number > 0 Hz, got {hz}")
+    if hz * duration > MAX_SAMPLED_STEPS:  # bounded work, refused before it starts
+        raise SimulationError(f"{hz:g} Hz for {duration:g} s is {hz * duration:.3g} steps, above the limit of "
+                              f"{MAX_SAMPLED_STEPS:g}; lower the rate or the duration")
     run = simulate_sampled(law, plant, x0, dt=1.0 / float(hz), duration=duration)
     scale = max(float(np.linalg.norm(run.x[0])), 1.0)
     with np.errstate(over="ignore", invalid="ignore"):

@@ -36,13 +36,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scenarios"))
 
 import f16_longitudinal  # noqa: E402
 
-SPEC = f16_longitudinal.SPEC
+# The scenario's design until 9d5b3b9 (static), which the tests up to the observer ones are about; the scenario
+# itself now flies an observer design with integral action (MAIN, the main job, flown at the end).
+SPEC = replace(f16_longitudinal.SPEC, method="static", design_options={"region": "re_max=-1,abs_max=10", "delta": 0.3})
+MAIN = f16_longitudinal.SPEC
 # "warning" or "error" as a word (not inside a property name such as fcs/pitch-trim-error).
 _PROBLEM = re.compile(r"(?<![\w/-])(warning|error)(?![\w/-])", re.IGNORECASE)
 
 
-#: The static design these tests were written for (the scenario's design until it became observer-based).
-STATIC = {"region": "re_max=-1,abs_max=10", "delta": 0.3}
 #: Issue 12's longitudinal flight: a q doublet of 0.05 rad/s (2 s each way, from 2 s), a V step of 10 ft/s at 15 s.
 ISSUE_COMMANDS = (Command("q", "doublet", 0.05, start_s=2.0, width_s=2.0), Command("V", "step", 10.0, start_s=15.0))
 
@@ -54,13 +55,13 @@ def trim_point():
 
 @pytest.fixture(scope="module")
 def f16(trim_point):
-    return trim_point, design_for(linearise(trim_point, SPEC.channel), method="static", options=STATIC)
+    return trim_point, design_for(linearise(trim_point, SPEC.channel), method=SPEC.method, options=SPEC.design_options)
 
 
 @pytest.fixture(scope="module")
 def main_job(trim_point):
     """The README main job's design: observer-based with integral action on theta and V."""
-    design = design_for(linearise(trim_point, SPEC.channel), method=SPEC.method, options=SPEC.design_options)
+    design = design_for(linearise(trim_point, MAIN.channel), method=MAIN.method, options=MAIN.design_options)
     assert design.method == "observer" and design.info["integral"] == ["theta", "V"]
     return design
 
@@ -203,11 +204,6 @@ def test_runner_refuses_what_the_system_does_not_model(f16):
 def test_sparse_sampling_matches_the_python_run(tmp_path):
     """With ``sample_every = 4`` the XML runner reads JSBSim only every 4th period (the law runs
     inside JSBSim in between); its samples equal the Python runner's at the same instants."""
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scenarios"))
-    import f16_longitudinal
 
     from flightsmc.flight.closed_loop import FlightConfig, fly
     from flightsmc.flight.jsbsim_runner import fly_jsbsim_xml
@@ -215,7 +211,7 @@ def test_sparse_sampling_matches_the_python_run(tmp_path):
     from flightsmc.flight.trim import trim
     from flightsmc.scenario import design_for
 
-    spec = f16_longitudinal.SPEC
+    spec = SPEC
     tp = trim(spec.aircraft, spec.design_point)
     design = design_for(linearise(tp, spec.channel), method="auto", options=spec.design_options)
     cfg = FlightConfig(duration_s=8.0, controller_hz=spec.controller_hz, commands=spec.commands,
@@ -259,8 +255,8 @@ def test_observer_design_flown_in_jsbsim_matches_python(trim_point):
 def test_main_job_flown_in_jsbsim_matches_python(trim_point, main_job):
     """Observer + integral action with anti-windup, light turbulence and the scenario's commands, 30 s; the
     ideal model written by the host and inside JSBSim; and with the complementary airspeed filter."""
-    cfg = FlightConfig(duration_s=30.0, controller_hz=SPEC.controller_hz, commands=SPEC.commands,
-                       tracked=SPEC.tracked, turbulence=SPEC.turbulence)
+    cfg = FlightConfig(duration_s=30.0, controller_hz=MAIN.controller_hz, commands=MAIN.commands,
+                       tracked=MAIN.tracked, turbulence=MAIN.turbulence)
     python = fly(main_job, trim_point, cfg)
     assert python.end_reason == "completed"
     assert python.metrics["saturation_fraction"] > 0  # the limits clipped: the anti-windup ran
