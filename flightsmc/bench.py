@@ -6,7 +6,8 @@ commands replayed open loop into the same model), paired run by run in the same 
 ``.rrd`` write is timed apart (``recording_write_s``) and folded in as ``with_recording_ratio``. Every ratio is
 also measured on the process's CPU clock (``cpu_ratio``), which a shared machine disturbs less than the wall
 clock; ``--compare-numpy`` flies the Python law through numpy too (``numpy_*``), without its straight-line
-fast path, alternately in the same process.
+fast path, alternately in the same process. Each timed run starts after a full garbage collection with the
+collector off, as ``timeit`` times.
 ``flightsmc bench --design`` times the static design of a 12-state, 4-input,
 6-output triple with three stable invariant zeros (so that Kimura–Davison holds on its working
 triple).
@@ -15,10 +16,13 @@ triple).
 from __future__ import annotations
 
 import argparse
+import contextlib
+import gc
 import json
 import platform
 import statistics
 import time
+from collections.abc import Iterator
 from dataclasses import replace
 from typing import Any
 
@@ -128,9 +132,10 @@ def bench_closed_loop(*, duration_s: float = 30.0, repeats: int = 3, controller:
         for _ in range(repeats):
             for key, d in paths.items():
                 session = trimmed_session(tp)
-                t0, c0 = time.perf_counter(), time.process_time()
-                run = fly(d, tp, cfg, session=session)
-                t1, c1 = time.perf_counter(), time.process_time()
+                with _without_gc():
+                    t0, c0 = time.perf_counter(), time.process_time()
+                    run = fly(d, tp, cfg, session=session)
+                    t1, c1 = time.perf_counter(), time.process_time()
                 if not key:
                     write_recording(Path(tmp) / "bench.rrd", run.record("bench"))
                     writes.append(time.perf_counter() - t1)
@@ -232,9 +237,10 @@ def _bench_jsbsim_xml(spec: Any, tp: Any, design: Any, cfg: Any, *, repeats: int
         fly_jsbsim_xml(design, tp, replace(cfg, duration_s=1.0), system=system)  # warm-up
         for _ in range(repeats):
             session = xml_session(tp, system)
-            t0 = time.perf_counter()
-            run = fly_jsbsim_xml(design, tp, cfg, session=session, system=system)
-            t1 = time.perf_counter()
+            with _without_gc():
+                t0 = time.perf_counter()
+                run = fly_jsbsim_xml(design, tp, cfg, session=session, system=system)
+                t1 = time.perf_counter()
             write_recording(Path(tmp) / "bench.rrd", run.record("bench"))
             t2 = time.perf_counter()
             frames = run.metrics["jsbsim_frames"]
@@ -274,6 +280,21 @@ def _bench_jsbsim_xml(spec: Any, tp: Any, design: Any, cfg: Any, *, repeats: int
     }
 
 
+@contextlib.contextmanager
+def _without_gc() -> Iterator[None]:
+    """As ``timeit`` times: a full collection first, then the collector off while timing. A collection's pause
+    depends on the whole heap of the process (the design, the modules loaded), not on what is timed, and
+    falling into one run of a few changed its ratio by 2x."""
+    gc.collect()
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
 def _replay_rate(tp: Any, properties: dict[str, float], run: Any, frames: int) -> tuple[float, float]:
     """Frames per second (wall clock, process CPU clock) of bare JSBSim replaying ``run``'s recorded
     commands open loop, each held for ``frames`` frames (the frames between two recorded samples): the
@@ -290,17 +311,19 @@ def _replay_rate(tp: Any, properties: dict[str, float], run: Any, frames: int) -
     owner = [i for i, n in enumerate(run.inputs) for _ in ac.inputs[n].properties]
     U = [[row[i] + u0[i] for i in owner] for row in run.u.tolist()]
     run_fdm = session.fdm.run
-    t0, c0 = time.perf_counter(), time.process_time()
-    for row in U[:-1]:
-        for set_value, value in zip(setters, row, strict=True):
+    with _without_gc():
+        t0, c0 = time.perf_counter(), time.process_time()
+        for row in U[:-1]:
+            for set_value, value in zip(setters, row, strict=True):
+                set_value(value)
+            for _ in range(frames):
+                run_fdm()
+        for set_value, value in zip(setters, U[-1], strict=True):
             set_value(value)
-        for _ in range(frames):
-            run_fdm()
-    for set_value, value in zip(setters, U[-1], strict=True):
-        set_value(value)
-    run_fdm()
+        run_fdm()
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     n = (len(U) - 1) * frames + 1
-    return n / (time.perf_counter() - t0), n / (time.process_time() - c0)
+    return n / wall, n / cpu
 
 
 def _bare_rate(tp: Any, properties: dict[str, float], frames: int) -> float:
@@ -311,10 +334,12 @@ def _bare_rate(tp: Any, properties: dict[str, float], frames: int) -> float:
     for prop, value in properties.items():
         session.fdm[prop] = value
     run_fdm = session.fdm.run
-    t0 = time.perf_counter()
-    for _ in range(frames):
-        run_fdm()
-    return frames / (time.perf_counter() - t0)
+    with _without_gc():
+        t0 = time.perf_counter()
+        for _ in range(frames):
+            run_fdm()
+        wall = time.perf_counter() - t0
+    return frames / wall
 
 
 def load_aircraft_for(tp: Any) -> Any:

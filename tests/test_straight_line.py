@@ -139,3 +139,25 @@ def test_period_program_of_a_linear_law_is_heun():
     k1 = -2.0 * x + y
     k2 = -2.0 * (x + 0.1 * k1) + y
     assert f([y], [x]) == ([x], [x + 0.05 * (k1 + k2)])
+
+
+@pytest.mark.jsbsim
+def test_python_runner_flies_the_same_flight_on_either_path(monkeypatch):
+    """The observer design of the f16 ``longitudinal`` channel flown 30 s in light turbulence by the Python runner,
+    with the fast path and through numpy (as before it): the same flight to 1e-6 of each signal's range."""
+    from flightsmc.flight.closed_loop import Command, FlightConfig, Turbulence, fly
+    from flightsmc.flight.linearise import linearise
+    from flightsmc.flight.trim import trim
+    from flightsmc.smc import laws as laws_module
+
+    tp = trim("f16", "mach=0.30,alt_ft=5000")
+    d = design(linearise(tp, "longitudinal"), "observer")
+    cfg = FlightConfig(duration_s=30.0, controller_hz=60.0, tracked=("q", "V"), turbulence=Turbulence.preset("light"),
+                       commands=(Command("q", "doublet", 0.05, start_s=2.0), Command("V", "step", 10.0, start_s=15.0)))
+    fast = fly(d, tp, cfg)
+    monkeypatch.setattr(laws_module, "has_stage", lambda law: False)
+    slow = fly(d, tp, cfg)
+    assert fast.end_reason == slow.end_reason == "completed"
+    for a, b in ((fast.y, slow.y), (fast.u, slow.u), (fast.u_demand, slow.u_demand)):
+        assert np.all(np.max(np.abs(a - b), axis=0) <= 1e-6 * np.ptp(b, axis=0))
+    assert not np.array_equal(fast.u, slow.u)  # two paths indeed (they differ in round-off)
