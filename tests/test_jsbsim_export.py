@@ -278,3 +278,14 @@ def test_integral_action_on_the_static_design_flown_in_jsbsim_matches_python(f16
     python = fly(design, tp, cfg)
     assert python.end_reason == "completed" and python.metrics["saturation_fraction"] > 0
     _assert_same_flight(python, fly_jsbsim_xml(design, tp, cfg))
+
+
+def test_without_anti_windup_both_runners_agree(trim_point, main_job):
+    cfg = FlightConfig(duration_s=10.0, controller_hz=MAIN.controller_hz, commands=MAIN.commands,
+                       tracked=MAIN.tracked, turbulence=MAIN.turbulence, anti_windup=False)
+    python = fly(main_job, trim_point, cfg)
+    assert python.metrics["saturation_fraction"] > 0
+    _assert_same_flight(python, fly_jsbsim_xml(main_job, trim_point, cfg))
+    with_hook = system_xml(main_job, "f16", MAIN.channel, controller_hz=60.0, dt_s=trim_point.dt_s, ideal_model=None)
+    with pytest.raises(SimulationError, match="anti-windup but the flight has anti_windup=False"):
+        fly_jsbsim_xml(main_job, trim_point, cfg, system=with_hook)

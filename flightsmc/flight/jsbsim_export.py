@@ -329,7 +329,8 @@ def _dt_of(design: SMCDesign, ac: Aircraft, dt_s: float | None) -> float:
 def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, controller_hz: float = 100.0,
                dt_s: float | None = None, u0: Sequence[float] | None = None, y0: Sequence[float] | None = None,
                ideal_model: Any = "lqr", tracked: Sequence[str] | None = None, prefix: str | None = None,
-               sampling: str = "frame_end", complementary: Mapping[str, float] | None = None) -> ExportedSystem:
+               sampling: str = "frame_end", complementary: Mapping[str, float] | None = None,
+               anti_windup: bool = True) -> ExportedSystem:
     """The JSBSim ``<system>`` of a design (see the module docstring).
 
     Parameters
@@ -356,6 +357,9 @@ def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, con
         Airspeed outputs the law reads through the complementary filter of this crossover [rad/s]
         (:class:`~flightsmc.flight.closed_loop.ComplementaryAirspeed`); default: the design's own
         ``info["complementary"]``; ``{}``: none.
+    anti_windup : bool
+        Run the law's ``clipped`` hook (back-calculation of integral action) after the limits, as the
+        Python runner does unless ``FlightConfig.anti_windup`` is off.
 
     Raises
     ------
@@ -459,7 +463,8 @@ def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, con
     # The law (stage a), its Heun step (stage b) and, after the limits, its anti-windup hook: one
     # straight-line program (flightsmc.smc.straight_line), the one the Python runner executes.
     names = {**{f"y{j}": e for j, e in enumerate(props["e"])}, **{f"x{i}": x for i, x in enumerate(props["xc"])}}
-    hook = clipped_program(law, T, [_name_of(e) for e in x_next], [f"excess{i}" for i in range(m)]) if n_xc else None
+    hook = (clipped_program(law, T, [_name_of(e) for e in x_next], [f"excess{i}" for i in range(m)])
+            if n_xc and anti_windup else None)
     hook_prog, final = hook if hook is not None else (Program(), list(x_next))
     clash = {n for n, _ in hook_prog.assignments} & {n for n, _ in program.assignments}
     if clash:  # pragma: no cover - a bug in a law's straight-line form

@@ -142,7 +142,11 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
     if system is None:
         system = system_xml(design, ac, channel_of(design, ac), controller_hz=cfg.controller_hz, dt_s=dt,
                             u0=u0.tolist(), y0=y0.tolist(), ideal_model=model if reference == "xml" else None,
-                            complementary=complementary)
+                            complementary=complementary, anti_windup=cfg.anti_windup)
+    if bool(system.props.get("excess")) != (cfg.anti_windup and getattr(design.law(), "clipped", None) is not None):
+        raise SimulationError(f"the system was exported {'with' if system.props.get('excess') else 'without'} the "
+                              f"law's anti-windup but the flight has anti_windup={cfg.anti_windup}; export it with "
+                              "the flight's")
     if dict(system.complementary) != complementary:
         raise SimulationError(f"the system was exported with the complementary filters {dict(system.complementary)} "
                               f"but the flight asks for {complementary}; export it with the flight's")
