@@ -20,7 +20,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flightsmc.design import SMCDesign, load_design
 from flightsmc.errors import DesignError, SimulationError
 from flightsmc.flight import jsbsim_export
 from flightsmc.flight.closed_loop import Command, FlightConfig, Turbulence, fly
@@ -30,6 +29,7 @@ from flightsmc.flight.linearise import linearise
 from flightsmc.flight.trim import trim
 from flightsmc.methods import design as design_method
 from flightsmc.scenario import design_for, run_scenario
+from flightsmc.smcdesign import SMCDesign, load_design
 
 pytestmark = pytest.mark.jsbsim
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scenarios"))
