@@ -1,4 +1,5 @@
-"""The package installs like any other (issue 16): a built wheel, installed into a fresh venv, works from an empty folder.
+"""The package installs like any other (issue 16): a built wheel, installed into a fresh venv, works from an
+empty folder.
 
 Built with ``pip wheel`` and installed without dependencies into a venv that sees the test environment's
 site-packages (jsbsim, numpy ... are there already), so that the flightsmc imported is the wheel's, with its
