@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .errors import DesignError
-from .smc.straight_line import Expr, Program, has_stage
+from .straight_line import Expr, Program, has_stage
 from .triple import DesignTriple
 
 if TYPE_CHECKING:
@@ -268,7 +268,7 @@ class IntegralLaw:
         return np.concatenate([xc[: self.k] + dz, inner])
 
     def has_stage(self) -> bool:
-        """True when the inner law has a straight-line form (:mod:`flightsmc.smc.straight_line`), and
+        """True when the inner law has a straight-line form (:mod:`flightsmc.straight_line`), and
         one of its ``clipped`` hook if it has a hook."""
         inner_hook = getattr(self.inner, "clipped", None) is None or hasattr(self.inner, "clipped_stage")
         return has_stage(self.inner) and inner_hook

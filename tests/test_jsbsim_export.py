@@ -5,7 +5,7 @@ flown with the exported system must match the Python controller's run: every rec
 1 % of its range for the static design and its compensator (issue: export as a JSBSim system; measured
 about 1e-11 % and 1e-7 %), and within 1e-6 of its range for the observer-based designs, with integral
 action and anti-windup, in light turbulence (issue 12, item 7; measured about 2e-14). Round-off only:
-the system runs the law's own straight-line program (flightsmc.smc.straight_line), the one the Python
+the system runs the law's own straight-line program (flightsmc.straight_line), the one the Python
 runner executes, and samples the measurements at the end of the previous frame as the Python runner does.
 """
 

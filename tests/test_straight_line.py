@@ -1,4 +1,4 @@
-"""The straight-line form of the runtime laws (flightsmc.smc.straight_line): the sampled loop's fast path
+"""The straight-line form of the runtime laws (flightsmc.straight_line): the sampled loop's fast path
 (Controller.list_stepper) is the numpy law (Controller.step, two-stage Heun with y held, the clipped hook)
 to round-off, for every law that has one and for integral action around each."""
 
@@ -11,7 +11,7 @@ from reference_systems import f16_longitudinal_att, thesis_triple
 from flightsmc.methods import design
 from flightsmc.smc.laws import Controller
 from flightsmc.smc.observer import ObserverSMCLaw
-from flightsmc.smc.straight_line import Lin, Prod, Program, period_program, python_function
+from flightsmc.straight_line import Lin, Prod, Program, period_program, python_function
 
 T = 1.0 / 60.0
 STATIC = {"region": "re_max=-0.5,abs_max=10", "delta": 0.3, "flight_tuning": False}

@@ -5,7 +5,7 @@ The exported system computes, in JSBSim's own flight-control loop, the same law 
 about a trim, model following of the output error through a discrete ideal model (thesis §7.3.1),
 and each input's rate and position limits. Everything is arithmetic on properties, written as
 ``<fcs_function>`` components. The law itself is its straight-line program
-(:mod:`flightsmc.smc.straight_line`: sums of products with the matrices as literals, ``sqrt`` for
+(:mod:`flightsmc.straight_line`: sums of products with the matrices as literals, ``sqrt`` for
 the norms), the very program the Python runner executes as generated Python, with the same
 operations in the same order; its states (compensator, observer, integrals) and the ideal model's
 are discrete and updated once per controller period, as the Python zero-order-hold stepping does::
@@ -65,7 +65,8 @@ from ..errors import AircraftError, DesignError, SimulationError
 from ..methods import method
 from ..safe_io import cli_number, controller_frames
 from ..smc.laws import StaticSMCLaw
-from ..smc.straight_line import (
+from ..smcdesign import SMCDesign, load_design
+from ..straight_line import (
     Expr,
     IfLe,
     Lin,
@@ -80,7 +81,6 @@ from ..smc.straight_line import (
     names_in,
     period_program,
 )
-from ..smcdesign import SMCDesign, load_design
 from .aircraft import Aircraft, load_aircraft
 
 __all__ = [
@@ -132,7 +132,7 @@ def _lin(terms: Sequence[tuple[float, str]], const: float = 0.0) -> str:
 
 
 def _xml_expr(e: Expr, prop: Callable[[str], str]) -> str:
-    """JSBSim function XML of a straight-line expression (:mod:`flightsmc.smc.straight_line`): the same
+    """JSBSim function XML of a straight-line expression (:mod:`flightsmc.straight_line`): the same
     operations in the same order as its Python source (``<sum>``, ``<product>`` fold left to right)."""
     if isinstance(e, str):
         return f"<p>{prop(e)}</p>"
@@ -461,7 +461,7 @@ def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, con
         y_term = (-1.0, y_i) if y_i is not None else (-scales[i], measured(ac.outputs[name].property, outs[i]))
         comps.append(_function(props["e"][i], _lin([(1.0, props["target"][i]), y_term])))
     # The law (stage a), its Heun step (stage b) and, after the limits, its anti-windup hook: one
-    # straight-line program (flightsmc.smc.straight_line), the one the Python runner executes.
+    # straight-line program (flightsmc.straight_line), the one the Python runner executes.
     names = {**{f"y{j}": e for j, e in enumerate(props["e"])}, **{f"x{i}": x for i, x in enumerate(props["xc"])}}
     hook = (clipped_program(law, T, [_name_of(e) for e in x_next], [f"excess{i}" for i in range(m)])
             if n_xc and anti_windup else None)

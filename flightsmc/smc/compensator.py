@@ -50,14 +50,15 @@ import scipy.optimize as so
 
 from ..analysis import analyze, complex_pairs, is_controllable, is_observable, require_regular_form_assumptions
 from ..canonical import CanonicalForm, canonical_form
+from ..defaults import DEFAULT_MAX_POLE
 from ..errors import DesignError, RegionError, StructureError
 from ..robust import DEFAULT_REGION, PoleRegion, place_output_feedback, place_state_feedback, robustness_measures
 from ..sampled import DEFAULT_CONTROLLER_HZ, SampledRequirement, SurfaceLawTemplate, SurfaceSampling
 from ..smcdesign import SMCDesign
+from ..straight_line import Expr, Program
 from ..triple import DesignTriple
 from .laws import StaticSMCLaw, check_matched_bound, reaching_k
-from .static import DEFAULT_MAX_POLE, StaticOptions, closed_loop_matrix, design_N
-from .straight_line import Expr, Program
+from .static import StaticOptions, closed_loop_matrix, design_N
 
 __all__ = [
     "CompensatorOptions",
@@ -580,7 +581,7 @@ class CompensatorSMCLaw:
 
     def stage(self, prog: Program, y: Sequence[Expr], x: Sequence[Expr], tag: str, *,
               control: bool = True) -> tuple[list[Expr], list[Expr], list[Expr]]:
-        """(u, s, ẋ_c) as a straight-line program (:mod:`flightsmc.smc.straight_line`): the static law
+        """(u, s, ẋ_c) as a straight-line program (:mod:`flightsmc.straight_line`): the static law
         on ỹ = [x_c; y] and ẋ_c = H x_c + D y."""
         u, s, _ = self.static.stage(prog, list(x) + list(y), [], tag) if control else ([], [], [])
         return u, s, prog.affine(f"{tag}xd", [(self.H, x), (self.D, y)])

@@ -11,7 +11,7 @@ wraps a law for sampled use (zero-order hold) and owns its state. Two optional m
   back-calculation anti-windup of integrators, or an estimator fed the input actually applied.
 
 A law may also describe itself as a straight-line program (``stage``, and ``clipped_stage`` for its
-hook; :mod:`flightsmc.smc.straight_line`): :meth:`Controller.list_stepper` then runs it as generated
+hook; :mod:`flightsmc.straight_line`): :meth:`Controller.list_stepper` then runs it as generated
 Python on floats, and :mod:`flightsmc.flight.jsbsim_export` writes the same program as JSBSim functions.
 """
 
@@ -25,7 +25,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from ..errors import DesignError, SimulationError
-from .straight_line import Expr, Prod, Program, clipped_program, has_stage, period_program, python_function
+from ..straight_line import Expr, Prod, Program, clipped_program, has_stage, period_program, python_function
 
 __all__ = ["ControlLaw", "StaticSMCLaw", "Controller", "boundary_layer_unit", "reaching_k",
            "check_matched_bound"]
@@ -155,7 +155,7 @@ class StaticSMCLaw:
 
     def stage(self, prog: Program, y: Sequence[Expr], x: Sequence[Expr], tag: str, *,
               control: bool = True) -> tuple[list[Expr], list[Expr], list[Expr]]:
-        """The law as a straight-line program (:mod:`flightsmc.smc.straight_line`): (u, s, ẋ = []) at y.
+        """The law as a straight-line program (:mod:`flightsmc.straight_line`): (u, s, ẋ = []) at y.
 
         s = F y, g = G_l y, ρ of eq. 4.80, c = ρ/(‖s‖ + δ), u = -(FCB)⁻¹ (g + c s).
         """
@@ -175,7 +175,7 @@ class StaticSMCLaw:
 
         For the sampled loop of the JSBSim runner, where m and p are a handful and numpy's
         per-call overhead (≈1 µs a call) costs more than the arithmetic: :meth:`stage` printed as
-        Python with the matrices as constants (:func:`~flightsmc.smc.straight_line.python_function`),
+        Python with the matrices as constants (:func:`~flightsmc.straight_line.python_function`),
         the same law as :meth:`u` to round-off.
         """
         prog = Program()
@@ -241,7 +241,7 @@ class Controller:
 
     def list_stepper(self) -> Callable[[Sequence[float]], tuple[list[float], list[float]]]:
         """``step`` on lists of floats: the fast path of a law with a straight-line form
-        (``list_law`` of a static law; ``stage`` of a dynamic one, :func:`~flightsmc.smc.straight_line.period_program`,
+        (``list_law`` of a static law; ``stage`` of a dynamic one, :func:`~flightsmc.straight_line.period_program`,
         its ``clipped`` hook too); numpy otherwise.
 
         With a dynamic law's straight-line form the state :attr:`xc` is a list of floats from here on

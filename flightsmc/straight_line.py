@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import DesignError
+from .errors import DesignError
 
 __all__ = ["PRUNE", "Expr", "Lin", "Prod", "Quot", "Sqrt", "Max", "IfLe", "Program", "pruned", "period_program",
            "clipped_program", "python_function", "python_expr", "has_stage", "names_in", "inlined"]
