@@ -561,7 +561,7 @@ def _complementary_components(triple: Any, ac: Aircraft, P: str, spec: Mapping[s
 
     Returns {output: the property of its estimate}, which the law reads instead of the air data.
     """
-    from .closed_loop import _FLIGHT_PROPS, ComplementaryAirspeed
+    from .closed_loop import FLIGHT_PROPERTIES, ComplementaryAirspeed
 
     found = {}
     for name, crossover in spec.items():
@@ -574,7 +574,7 @@ def _complementary_components(triple: Any, ac: Aircraft, P: str, spec: Mapping[s
         y0 = props["y0"][f.index]
         dy = _lin([(ac.outputs[name].scale, y_meas), (-1.0, y0)])
         comps.append(_function(cf["airspeed"], f"<sum>{dy}<p>{y0}</p></sum>"))
-        vel = [measured(_FLIGHT_PROPS[k], k) for k in ("vn", "ve", "vd")]
+        vel = [measured(FLIGHT_PROPERTIES[k], k) for k in ("vn", "ve", "vd")]
         comps.append(_function(cf["inertial"], "<sqrt><sum>" + "".join(f"<product><p>{v}</p><p>{v}</p></product>"
                                                                        for v in vel) + "</sum></sqrt>"))
         comps.append(_function(cf["diff"], f"<difference><p>{cf['airspeed']}</p><p>{cf['inertial']}</p></difference>"))
