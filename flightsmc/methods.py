@@ -110,14 +110,13 @@ METHODS: dict[str, Method] = {
                compensator.CompensatorOptions, compensator.design_compensator, compensator.runtime_law, None,
                "stable zeros, Kimura-Davison fails"),
         Method("observer", "Ch. 6: observer-based compensator with the uncertainty distribution K",
-               observer.ObserverOptions, observer.design_observer, observer.runtime_law,
-               "observer designs are not exported in this version; fly them with --controller python",
+               observer.ObserverOptions, observer.design_observer, observer.runtime_law, None,
                "zeros outside the open left half plane, or 0 < rank(CB) < m"),
         Method("model_following", "Ch. 7: error SMC on an H-infinity loop-shaped ideal model",
                model_following.ModelFollowingOptions, model_following.design_model_following,
                model_following.runtime_law,
                "model_following designs are not exported in this version: export the regulating design "
-               "(static or compensator); the exported system follows its own ideal model",
+               "(static, compensator or observer); the exported system follows its own ideal model",
                "never (ask for it by name)", nested="static",
                integral="model_following integrates the errors already (W1 = diag(g (s + a)/s), §7.3.2); "
                         "--integral applies to static, compensator and observer"),

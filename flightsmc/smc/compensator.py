@@ -41,7 +41,7 @@ Design procedure:
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -55,6 +55,7 @@ from ..errors import DesignError, RegionError, StructureError
 from ..robust import DEFAULT_REGION, PoleRegion, place_output_feedback, place_state_feedback, robustness_measures
 from ..sampled import DEFAULT_CONTROLLER_HZ, SampledRequirement, SurfaceLawTemplate, SurfaceSampling
 from ..smcdesign import SMCDesign
+from ..straight_line import Expr, Program
 from ..triple import DesignTriple
 from .laws import StaticSMCLaw, check_matched_bound, reaching_k
 from .static import StaticOptions, closed_loop_matrix, design_N
@@ -577,6 +578,13 @@ class CompensatorSMCLaw:
         """ẋ_c = H x_c + D y (eq. 5.2)."""
         xc = np.zeros(self.n_xc) if xc is None else np.asarray(xc, float)
         return self.H @ xc + self.D @ np.asarray(y, float)
+
+    def stage(self, prog: Program, y: Sequence[Expr], x: Sequence[Expr], tag: str, *,
+              control: bool = True) -> tuple[list[Expr], list[Expr], list[Expr]]:
+        """(u, s, ẋ_c) as a straight-line program (:mod:`flightsmc.straight_line`): the static law
+        on ỹ = [x_c; y] and ẋ_c = H x_c + D y."""
+        u, s, _ = self.static.stage(prog, list(x) + list(y), [], tag) if control else ([], [], [])
+        return u, s, prog.affine(f"{tag}xd", [(self.H, x), (self.D, y)])
 
 
 def runtime_law(triple: DesignTriple, matrices: Mapping[str, np.ndarray],
