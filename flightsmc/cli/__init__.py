@@ -21,8 +21,8 @@ __all__ = ["build_parser", "main"]
 _COMMAND_MODULES = (
     "flightsmc.cli.flight",
     "flightsmc.cli.design",
-    "flightsmc.bench",
-    "flightsmc.flight.jsbsim_export",
+    "flightsmc.cli.bench",
+    "flightsmc.cli.export",
     "flightsmc.cli.campaign",
     "flightsmc.cli.scenario",
     "flightsmc.cli.view",

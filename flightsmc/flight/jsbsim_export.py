@@ -47,7 +47,6 @@ actuator lag and effectiveness.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import math
 import os
@@ -61,11 +60,11 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import AircraftError, DesignError, SimulationError
+from ..errors import AircraftError, DesignError
 from ..methods import method
-from ..safe_io import cli_number, controller_frames
+from ..safe_io import controller_frames
 from ..smc.laws import StaticSMCLaw
-from ..smcdesign import SMCDesign, load_design
+from ..smcdesign import SMCDesign
 from ..straight_line import (
     Expr,
     IfLe,
@@ -84,11 +83,11 @@ from ..straight_line import (
 from .aircraft import Aircraft, load_aircraft
 
 __all__ = [
+    "SAMPLINGS",
     "ExportedSystem",
     "system_xml",
     "export_system",
     "aircraft_root",
-    "register",
 ]
 
 #: Property prefixes JSBSim's propagator owns: at the FCS of a frame they already hold this
@@ -99,7 +98,7 @@ _PROPAGATE_OWNED = re.compile(
     r"velocities/h-dot-fps|attitude/|position/)"
 )
 
-_SAMPLINGS = ("frame_end", "fcs")
+SAMPLINGS = ("frame_end", "fcs")
 
 
 _COMMENT_UNSAFE = re.compile(r"[^A-Za-z0-9 _.,=:;+()/*#@%-]")
@@ -373,8 +372,8 @@ def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, con
     _check_fits(design, ac, channel)
     law = _law_of(design)
     triple = design.plant  # the signals flown; the law integrates any integral-action states itself
-    if sampling not in _SAMPLINGS:
-        raise DesignError(f"sampling must be one of {list(_SAMPLINGS)}, got {sampling!r}")
+    if sampling not in SAMPLINGS:
+        raise DesignError(f"sampling must be one of {list(SAMPLINGS)}, got {sampling!r}")
     dt = _dt_of(design, ac, dt_s)
     frames = controller_frames(controller_hz, dt, DesignError)
     T = frames * dt
@@ -680,53 +679,3 @@ def aircraft_root(model: str, systems: Mapping[str, str], dest: str | Path, *,
 # --------------------------------------------------------------------------------------------
 # CLI
 # --------------------------------------------------------------------------------------------
-def _cmd_export(args: argparse.Namespace) -> int:
-    design = load_design(args.design)
-    ac = load_aircraft(args.aircraft)
-    tracked = None
-    if args.tracked:
-        tracked = tuple(t.strip() for t in args.tracked.split(",") if t.strip())
-        unknown = sorted(set(tracked) - set(design.triple.outputs))
-        if unknown:
-            raise DesignError(f"--tracked {unknown}: the design's outputs are {list(design.triple.outputs)}")
-    from ..safe_io import StagedOutputs
-
-    with StagedOutputs() as staged:
-        staged.reserve(args.output, "-o", parents=True)  # checked before any work; written last
-        system = system_xml(design, ac, args.channel, controller_hz=args.controller_hz,
-                            ideal_model=None if args.no_ideal_model else "lqr", tracked=tracked,
-                            prefix=args.prefix, sampling=args.sampling)
-        root = None
-        if args.install_root:
-            try:
-                root = aircraft_root(ac.model, {system.name: system.xml}, args.install_root)
-            except OSError as exc:
-                raise SimulationError(f"--install-root {args.install_root}: cannot write ({exc.strerror})") from None
-        staged.write(args.output, system.xml)
-    print(f"wrote {args.output}: {design.method} SMC for {ac.name} channel {args.channel!r}, every {system.frames} "
-          f"frame(s) ({1.0 / system.period_s:.4g} Hz); switch in with {system.enable}=1"
-          + (f"; references {', '.join(system.props['ref'])}" if system.tracked else ""))
-    if root is not None:
-        print(f"wrote a JSBSim root with {ac.model} loading it: {root} (jsbsim.FGFDMExec({str(root)!r}))")
-    return 0
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    """Add ``export-jsbsim`` to the ``flightsmc`` parser."""
-    p = sub.add_parser("export-jsbsim", help="write a design as a JSBSim <system> (flies inside JSBSim)")
-    p.add_argument("design", type=Path, help="design JSON (flightsmc.design/1): static, compensator or observer, "
-                   "with or without integral action")
-    p.add_argument("--aircraft", required=True, help="catalogue name or TOML path")
-    p.add_argument("--channel", required=True)
-    p.add_argument("-o", "--output", type=Path, required=True, help="system XML to write")
-    p.add_argument("--controller-hz", type=cli_number(lo=0, lo_open=True), default=100.0,
-                   help="controller rate (default 100)")
-    p.add_argument("--tracked", help="outputs the pilot commands, ','-separated (default: the first m)")
-    p.add_argument("--no-ideal-model", action="store_true", help="regulation only (no reference inputs)")
-    p.add_argument("--prefix", help="property prefix (default flightsmc/<channel>)")
-    p.add_argument("--sampling", choices=_SAMPLINGS, default="frame_end",
-                   help="frame_end: measurements as at the end of the previous frame (as the Python runner); "
-                        "fcs: as the FCS sees them")
-    p.add_argument("--install-root", type=Path,
-                   help="also write a JSBSim root directory with a copy of the model that loads the system")
-    p.set_defaults(func=_cmd_export)

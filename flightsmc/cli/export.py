@@ -1,0 +1,64 @@
+"""The ``flightsmc export-jsbsim`` sub-command (the export is :mod:`flightsmc.flight.jsbsim_export`)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..errors import DesignError, SimulationError
+from ..flight.aircraft import load_aircraft
+from ..flight.jsbsim_export import SAMPLINGS, aircraft_root, system_xml
+from ..safe_io import StagedOutputs, cli_number
+from ..smcdesign import load_design
+
+__all__ = ["register"]
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    design = load_design(args.design)
+    ac = load_aircraft(args.aircraft)
+    tracked = None
+    if args.tracked:
+        tracked = tuple(t.strip() for t in args.tracked.split(",") if t.strip())
+        unknown = sorted(set(tracked) - set(design.triple.outputs))
+        if unknown:
+            raise DesignError(f"--tracked {unknown}: the design's outputs are {list(design.triple.outputs)}")
+    with StagedOutputs() as staged:
+        staged.reserve(args.output, "-o", parents=True)  # checked before any work; written last
+        system = system_xml(design, ac, args.channel, controller_hz=args.controller_hz,
+                            ideal_model=None if args.no_ideal_model else "lqr", tracked=tracked,
+                            prefix=args.prefix, sampling=args.sampling)
+        root = None
+        if args.install_root:
+            try:
+                root = aircraft_root(ac.model, {system.name: system.xml}, args.install_root)
+            except OSError as exc:
+                raise SimulationError(f"--install-root {args.install_root}: cannot write ({exc.strerror})") from None
+        staged.write(args.output, system.xml)
+    print(f"wrote {args.output}: {design.method} SMC for {ac.name} channel {args.channel!r}, every {system.frames} "
+          f"frame(s) ({1.0 / system.period_s:.4g} Hz); switch in with {system.enable}=1"
+          + (f"; references {', '.join(system.props['ref'])}" if system.tracked else ""))
+    if root is not None:
+        print(f"wrote a JSBSim root with {ac.model} loading it: {root} (jsbsim.FGFDMExec({str(root)!r}))")
+    return 0
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add ``export-jsbsim`` to the ``flightsmc`` parser."""
+    p = sub.add_parser("export-jsbsim", help="write a design as a JSBSim <system> (flies inside JSBSim)")
+    p.add_argument("design", type=Path, help="design JSON (flightsmc.design/1): static, compensator or observer, "
+                   "with or without integral action")
+    p.add_argument("--aircraft", required=True, help="catalogue name or TOML path")
+    p.add_argument("--channel", required=True)
+    p.add_argument("-o", "--output", type=Path, required=True, help="system XML to write")
+    p.add_argument("--controller-hz", type=cli_number(lo=0, lo_open=True), default=100.0,
+                   help="controller rate (default 100)")
+    p.add_argument("--tracked", help="outputs the pilot commands, ','-separated (default: the first m)")
+    p.add_argument("--no-ideal-model", action="store_true", help="regulation only (no reference inputs)")
+    p.add_argument("--prefix", help="property prefix (default flightsmc/<channel>)")
+    p.add_argument("--sampling", choices=SAMPLINGS, default="frame_end",
+                   help="frame_end: measurements as at the end of the previous frame (as the Python runner); "
+                        "fcs: as the FCS sees them")
+    p.add_argument("--install-root", type=Path,
+                   help="also write a JSBSim root directory with a copy of the model that loads the system")
+    p.set_defaults(func=_cmd_export)
