@@ -14,6 +14,10 @@ For a triple (A, B, C) with rank(CB) = m the transformation T = T_a T_b T_c give
 (Ã11, A122, C̃1) of eq. 4.56–4.57, reduced to (Ã11, B̃1, C̃1) by T_m' when
 rank(A122) = m' < m (eq. 4.59–4.61). For a square plant (p = m, §4.5) the working triple is empty
 and the sliding poles are the invariant zeros.
+
+The observer-based design of Chapter 6 uses two more coordinate forms, kept here beside it: the
+regular form of eq. 3.7 (:func:`regular_form`, T_r B = [0; B2]) and the observer canonical form of
+Proposition 6.1 (:func:`observer_coordinates` T_c = [N_c; C] of eq. 6.8, :func:`observer_canonical_form`).
 """
 
 from __future__ import annotations
@@ -23,9 +27,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
-from .errors import StructureError
+from .errors import DesignError, StructureError
 
-__all__ = ["CanonicalForm", "canonical_form", "rank_tol", "null_space", "unobservable_subspace"]
+__all__ = ["CanonicalForm", "ObserverCanonicalForm", "RegularForm", "canonical_form", "null_space",
+           "observer_canonical_form", "observer_coordinates", "rank_tol", "regular_form", "unobservable_subspace"]
 
 
 def rank_tol(M: np.ndarray, *, rtol: float = 1e-9) -> int:
@@ -288,4 +293,164 @@ def canonical_form(A: np.ndarray, B: np.ndarray, C: np.ndarray, *, rtol: float =
         n=n, m=m, p=p, r=r, A11=A11, A12=A12, A21=A21, A22=A22, C1=C1, A11o=A11o,
         A121=A121, A122=A122, A11_tilde=A11_tilde, C1_tilde=C1_tilde, T_m=T_m,
         m_prime=m_prime, B1_tilde=B1_tilde,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# The regular form of eq. 3.7 and the observer canonical form of Proposition 6.1 (Chapter 6)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RegularForm:
+    """The regular form of eq. 3.7: x_r = T_r x with T_r orthogonal, T_r B = [0; B2].
+
+    Attributes
+    ----------
+    T_r : (n, n) ndarray
+        Orthogonal; the identity when B already is [0; B2] (as in the thesis examples).
+    A11, A12, A21, A22 : ndarray
+        Partition of T_r A T_rᵀ with A11 of size n-m.
+    B2 : (m, m) ndarray
+        Nonsingular.
+    """
+
+    T_r: np.ndarray
+    A11: np.ndarray
+    A12: np.ndarray
+    A21: np.ndarray
+    A22: np.ndarray
+    B2: np.ndarray
+
+
+def regular_form(A: np.ndarray, B: np.ndarray, *, rtol: float = 1e-9) -> RegularForm:
+    """Regular form (eq. 3.7) of (A, B) by an orthogonal T_r (QR of B).
+
+    Raises
+    ------
+    StructureError
+        If B does not have full column rank.
+    """
+    A = np.asarray(A, float)
+    B = np.asarray(B, float)
+    n, m = B.shape
+    if rank_tol(B, rtol=rtol) < m:
+        raise StructureError(f"B has rank {rank_tol(B, rtol=rtol)} < m={m}: remove redundant inputs")
+    scale = max(float(np.linalg.norm(B)), 1e-300)
+    top = B[: n - m]
+    if np.all(np.abs(top) <= 1e-14 * scale) and rank_tol(B[n - m:], rtol=rtol) == m:
+        T_r = np.eye(n)
+    else:
+        Q, _ = np.linalg.qr(B, mode="complete")
+        T_r = Q[:, ::-1].T
+    Ar = T_r @ A @ T_r.T
+    Br = T_r @ B
+    return RegularForm(T_r=T_r, A11=Ar[: n - m, : n - m], A12=Ar[: n - m, n - m:],
+                       A21=Ar[n - m:, : n - m], A22=Ar[n - m:, n - m:], B2=Br[n - m:].copy())
+
+
+@dataclass(frozen=True)
+class ObserverCanonicalForm:
+    """The observer canonical form (𝒜, ℬ, 𝒞, K̃) of Proposition 6.1.
+
+    x_o = T x with T = T_b T_c, T_c = [N_c; C] (eq. 6.8) and
+    T_b = [[I, -K̃1 K̃2⁻¹], [0, I]]; then 𝒞 = C T⁻¹ = [0 I_p] and T K = [0; K̃2].
+
+    Attributes
+    ----------
+    T, T_inv : (n, n) ndarray
+        T̃ and its inverse; T_inv = [T1 T2] (eq. 6.16) with T1 of n-p columns.
+    T_c : (n, n) ndarray
+    A11, A12, A21, A22 : ndarray
+        𝒜 partitioned with 𝒜11 of size n-p; eig(𝒜11) are the zeros of (A, K, C).
+    B1, B2 : ndarray
+        ℬ1 (n-p x m) and ℬ2 (p x m).
+    K2 : (p, p) ndarray
+        K̃2 = CK, nonsingular.
+    Lambda : (n-p, p) ndarray
+        K̃1 K̃2⁻¹ (the "observer gain" of the pair (Ã11, Ã21)).
+    """
+
+    T: np.ndarray
+    T_inv: np.ndarray
+    T_c: np.ndarray
+    A11: np.ndarray
+    A12: np.ndarray
+    A21: np.ndarray
+    A22: np.ndarray
+    B1: np.ndarray
+    B2: np.ndarray
+    K2: np.ndarray
+    Lambda: np.ndarray
+
+    @property
+    def T1(self) -> np.ndarray:
+        """First n-p columns of T̃⁻¹ (eq. 6.16): e = T1 e_1 once e_y = 0 (eq. 6.17)."""
+        return self.T_inv[:, : self.A11.shape[0]]
+
+    @property
+    def zeros(self) -> np.ndarray:
+        """eig(𝒜11): the invariant zeros of (A, K, C)."""
+        return np.sort_complex(np.linalg.eigvals(self.A11)) if self.A11.size else np.zeros(0, complex)
+
+
+def observer_coordinates(A: np.ndarray, B: np.ndarray, C: np.ndarray,
+                          *, rtol: float = 1e-9) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """T_c = [N_c; C] of eq. 6.8 with Ã = T_c A T_c⁻¹ and B̃ = T_c B."""
+    p = C.shape[0]
+    if rank_tol(C, rtol=rtol) < p:
+        raise StructureError(f"C has rank {rank_tol(C, rtol=rtol)} < p={p}: remove redundant outputs")
+    N_c = null_space(C, rtol=rtol).T
+    T_c = np.vstack([N_c, C])
+    T_c_inv = np.linalg.inv(T_c)
+    return T_c, T_c @ A @ T_c_inv, T_c @ B
+
+
+def observer_canonical_form(A: np.ndarray, B: np.ndarray, C: np.ndarray, K: np.ndarray,
+                            *, rtol: float = 1e-9) -> ObserverCanonicalForm:
+    """Proposition 6.1: the observer canonical form of (A, B, C, K).
+
+    Parameters
+    ----------
+    A : (n, n) array_like
+    B : (n, m) array_like
+    C : (p, n) array_like
+        Full row rank.
+    K : (n, p) array_like
+        Uncertainty distribution matrix with CK nonsingular (assumption A4).
+
+    Returns
+    -------
+    ObserverCanonicalForm
+
+    Raises
+    ------
+    StructureError
+        If C is rank deficient or rank(CK) < p.
+    DesignError
+        If K has the wrong shape.
+    """
+    A, B, C, K = (np.asarray(M, float) for M in (A, B, C, K))
+    n, p = A.shape[0], C.shape[0]
+    if K.shape != (n, p):
+        raise DesignError(f"K: expected shape {n}x{p} (n x p), got {K.shape[0]}x{K.shape[1]}")
+    T_c, At, Bt = observer_coordinates(A, B, C, rtol=rtol)
+    Kt = T_c @ K
+    K1t, K2t = Kt[: n - p], Kt[n - p:]
+    rank_CK = rank_tol(K2t, rtol=rtol)
+    if rank_CK < p:
+        raise StructureError(
+            f"rank(CK)={rank_CK} < p={p}: assumption A4 of §6.2 needs CK of full rank so that the "
+            "observer canonical form of Proposition 6.1 exists; choose K with CK nonsingular"
+        )
+    Lam = K1t @ np.linalg.inv(K2t)
+    T_b = np.block([[np.eye(n - p), -Lam], [np.zeros((p, n - p)), np.eye(p)]])
+    T = T_b @ T_c
+    T_inv = np.linalg.inv(T)
+    Ao = T @ A @ T_inv
+    Bo = T @ B
+    return ObserverCanonicalForm(
+        T=T, T_inv=T_inv, T_c=T_c,
+        A11=Ao[: n - p, : n - p], A12=Ao[: n - p, n - p:], A21=Ao[n - p:, : n - p], A22=Ao[n - p:, n - p:],
+        B1=Bo[: n - p], B2=Bo[n - p:], K2=K2t, Lambda=Lam,
     )

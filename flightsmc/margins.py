@@ -19,6 +19,11 @@ the law linearised in its boundary layer as the runner steps it), so they includ
 
 MIL-F-9490D asks for 6 dB gain and 45° phase margin of a flight-control loop; :data:`EFFECTIVENESS_REQUIRED` is
 the per-actuator effectiveness range asked of these designs (0.5–1.5).
+
+- **Entry perturbations** of A and B (relative, structured): the first-order sensitivity of the closed-loop
+  poles (:func:`elementwise_sensitivity`), the margin it gives (:func:`elementwise_margin`) and the exact
+  spectral abscissa in the first-order worst directions (:func:`worst_direction_abscissa`), on the
+  continuous-time linearised loop; the observer design ranks its candidates by the last.
 """
 
 from __future__ import annotations
@@ -35,6 +40,9 @@ from .sampled import SampledLoop, SampledRequirement, design_loop, requirement_f
 from .triple import DesignTriple
 
 __all__ = [
+    "elementwise_margin",
+    "elementwise_sensitivity",
+    "worst_direction_abscissa",
     "EFFECTIVENESS_CAP",
     "EFFECTIVENESS_REQUIRED",
     "MIL_GAIN_DB",
@@ -308,3 +316,76 @@ def unmet(robustness: Mapping[str, Any]) -> list[str]:
         if not (lo <= lo_req and hi >= hi_req):
             out.append(f"{name}: effectiveness range [{lo:.3g}, {hi:.3g}] does not hold [{lo_req:g}, {hi_req:g}]")
     return out
+
+
+def elementwise_sensitivity(A: np.ndarray, B: np.ndarray, Acl: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """First-order sensitivity of the closed-loop poles to relative perturbations of A and B.
+
+    With every entry of A and B scaled by (1 + ε_ij), |ε_ij| <= f, a simple closed-loop pole λ_k
+    moves by dλ_k = Σ ε_ij A_ij a_i b_j + Σ ε_ij B_ij a_i c_j to first order, with a the plant part
+    of its left eigenvector (y_kᴴ x_k = 1), b the plant part of its right eigenvector and c the
+    control it produces (u = U z). So Re λ_k can grow by at most f σ_k with
+    σ_k = Σ |A_ij| |Re a_i b_j| + Σ |B_ij| |Re a_i c_j|.
+
+    Parameters
+    ----------
+    A, B : ndarray
+        Plant matrices.
+    Acl : (n + n_c, n + n_c) ndarray
+        Closed loop whose first n states are the plant's: Acl[:n] = [A + B U_x, B U_c].
+    n : int
+
+    Returns
+    -------
+    re, sigma : ndarray
+        Re λ_k and σ_k for every closed-loop pole.
+    """
+    lam, X = np.linalg.eig(Acl)
+    try:
+        Y = np.linalg.inv(X)
+    except np.linalg.LinAlgError:
+        return lam.real, np.full(lam.size, math.inf)
+    BU = Acl[:n] - np.hstack([A, np.zeros((n, Acl.shape[0] - n))])
+    U = np.linalg.lstsq(B, BU, rcond=None)[0]
+    sigma = np.empty(lam.size)
+    for k in range(lam.size):
+        a, b, c = Y[k, :n], X[:n, k], U @ X[:, k]
+        sigma[k] = (np.sum(np.abs(A) * np.abs(np.real(np.outer(a, b))))
+                    + np.sum(np.abs(B) * np.abs(np.real(np.outer(a, c)))))
+    return lam.real, sigma
+
+
+def elementwise_margin(A: np.ndarray, B: np.ndarray, Acl: np.ndarray, n: int) -> float:
+    """The relative entry perturbation f of A and B that the closed loop survives to first order:
+    min_k (-Re λ_k)/σ_k (:func:`elementwise_sensitivity`)."""
+    re, sigma = elementwise_sensitivity(A, B, Acl, n)
+    with np.errstate(divide="ignore"):
+        return float(np.min(np.where(sigma > 0, -re / sigma, math.inf)))
+
+
+def worst_direction_abscissa(A: np.ndarray, B: np.ndarray, loop: Any, n: int, f: float) -> float:
+    """Largest closed-loop real part over the first-order worst-case entry perturbations of size f.
+
+    For each closed-loop pole λ_k (one of each conjugate pair) the plant is perturbed in the
+    direction that increases Re λ_k most to first order (:func:`elementwise_sensitivity`):
+    ΔA_ij = f sign(A_ij Re a_i b_j) A_ij, ΔB_ij = f sign(B_ij Re a_i c_j) B_ij, and the perturbed
+    loop's spectral abscissa is computed exactly. ``loop(A_p, B_p)`` returns the closed loop with
+    the plant replaced. A negative value means stable under all these structured perturbations.
+    """
+    Acl = loop(A, B)
+    lam, X = np.linalg.eig(Acl)
+    try:
+        Y = np.linalg.inv(X)
+    except np.linalg.LinAlgError:
+        return math.inf
+    BU = Acl[:n] - np.hstack([A, np.zeros((n, Acl.shape[0] - n))])
+    U = np.linalg.lstsq(B, BU, rcond=None)[0]
+    worst = -math.inf
+    for k in range(lam.size):
+        if lam[k].imag < -1e-9:
+            continue
+        a, b, c = Y[k, :n], X[:n, k], U @ X[:, k]
+        dA = f * np.sign(A * np.real(np.outer(a, b))) * A
+        dB = f * np.sign(B * np.real(np.outer(a, c))) * B
+        worst = max(worst, float(np.max(np.linalg.eigvals(loop(A + dA, B + dB)).real)))
+    return worst

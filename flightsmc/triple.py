@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import TripleError
+from .errors import FlightSmcError, TripleError
 from .safe_io import atomic_write, check_keys, number, read_json
 
 __all__ = ["TRIPLE_FORMAT", "TRIPLE_KEYS", "MAX_ENTRY", "DesignTriple", "as_matrix", "check_entries", "load_triple",
@@ -66,44 +66,55 @@ def check_entries(value: Any, name: str, error: type[Exception] = TripleError, *
                             f"column {j}")
 
 
-def as_matrix(value: Any, name: str, *, shape: tuple[int | None, int | None] = (None, None)) -> np.ndarray:
-    """Convert ``value`` to a finite 2-D float array, or raise :class:`TripleError`.
+def as_matrix(value: Any, name: str, *, shape: tuple[int | None, int | None] = (None, None), square: bool = False,
+              complex_ok: bool = False, error: type[FlightSmcError] = TripleError) -> np.ndarray:
+    """Convert ``value`` to a finite 2-D float array, or raise ``error``: the one matrix validator.
 
     Parameters
     ----------
     value : array_like
-        A list of rows, a nested sequence or an array.
+        A list of rows, a nested sequence or an array; an empty 1-D value is the 0x0 matrix.
     name : str
         Field name used in the error message (``"A"``, ``"matrices.F"`` ...).
     shape : tuple of (int or None)
         Expected shape; ``None`` leaves that dimension free.
+    square : bool
+        Require a square matrix.
+    complex_ok : bool
+        Keep a complex value complex (a real one still becomes float).
+    error : type
+        The exception raised (:class:`TripleError` for files, :class:`DesignError` for the designs).
 
     Returns
     -------
     numpy.ndarray
-        A read-only float64 copy of ``value``.
+        A read-only float64 (or complex) copy of ``value``.
     """
     if isinstance(value, (str, bytes)) or value is None:
-        raise TripleError(f"{name}: expected a matrix as a list of rows of numbers, got {value!r}")
+        raise error(f"{name}: expected a matrix as a list of rows of numbers, got {value!r}")
     try:
-        M = np.array(value, dtype=float)
+        M = np.array(value) if complex_ok else np.array(value, dtype=float)
+        if complex_ok and not np.iscomplexobj(M):
+            M = M.astype(float)
     except (TypeError, ValueError) as exc:
-        raise TripleError(
+        raise error(
             f"{name}: expected a matrix as a list of rows of numbers, but it holds a non-number "
             f"or ragged rows ({exc})"
         ) from None
     if M.ndim == 1 and M.size == 0:
         M = M.reshape(0, 0)
     if M.ndim != 2:
-        raise TripleError(f"{name}: expected a 2-D matrix (list of rows), got an array of {M.ndim} dimension(s)")
+        raise error(f"{name}: expected a 2-D matrix (list of rows), got an array of {M.ndim} dimension(s)")
+    if square and M.shape[0] != M.shape[1]:
+        raise error(f"{name}: expected a square matrix, got {M.shape[0]}x{M.shape[1]}")
     for axis, want in enumerate(shape):
         if want is not None and M.shape[axis] != want:
-            raise TripleError(
+            raise error(
                 f"{name}: expected shape {_shape_text(shape)}, got {M.shape[0]}x{M.shape[1]}"
             )
     if not np.all(np.isfinite(M)):
         bad = tuple(int(i) for i in np.argwhere(~np.isfinite(M))[0])
-        raise TripleError(f"{name}: expected finite numbers, got {M[bad]} at row {bad[0]}, column {bad[1]}")
+        raise error(f"{name}: expected finite numbers, got {M[bad]} at row {bad[0]}, column {bad[1]}")
     M.setflags(write=False)
     return M
 
@@ -169,10 +180,8 @@ class DesignTriple:
     operating_point: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        A = as_matrix(self.A, "A")
+        A = as_matrix(self.A, "A", square=True)
         n = A.shape[0]
-        if A.shape != (n, n):
-            raise TripleError(f"A: expected a square matrix, got {A.shape[0]}x{A.shape[1]}")
         if n == 0:
             raise TripleError("A: expected at least one state, got an empty matrix")
         B = as_matrix(self.B, "B", shape=(n, None))

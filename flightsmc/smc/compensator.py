@@ -52,7 +52,14 @@ from ..analysis import analyze, complex_pairs, is_controllable, is_observable, r
 from ..canonical import CanonicalForm, canonical_form
 from ..defaults import DEFAULT_MAX_POLE
 from ..errors import DesignError, RegionError, StructureError
-from ..robust import DEFAULT_REGION, PoleRegion, place_output_feedback, place_state_feedback, robustness_measures
+from ..robust import (
+    DEFAULT_REGION,
+    PoleRegion,
+    eigenvector_condition,
+    place_output_feedback,
+    place_state_feedback,
+    robustness_measures,
+)
 from ..sampled import DEFAULT_CONTROLLER_HZ, SampledRequirement, SurfaceLawTemplate, SurfaceSampling
 from ..smcdesign import SMCDesign
 from ..straight_line import Expr, Program
@@ -165,15 +172,6 @@ def reduced_matrix(cf: CanonicalForm, K: np.ndarray, K_c: np.ndarray, D1_tilde: 
     return np.block([[cf.A11 - cf.A12 @ K @ cf.C1, -cf.A12 @ K_c], [D1_tilde @ cf.C1, H1_tilde]])
 
 
-def _eigvec_condition(M: np.ndarray) -> float:
-    """K(W) of §4.6.2 (unit-column eigenvector matrix): the cheap measure the polish minimises."""
-    if M.shape[0] <= 1:
-        return 1.0
-    _, W = np.linalg.eig(M)
-    s = np.linalg.svd(W / np.linalg.norm(W, axis=0), compute_uv=False)
-    return float(s[0] / s[-1]) if s[-1] > 0 else np.inf
-
-
 def _split(K_hat: np.ndarray, mp: int, pm: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """K̂1 = [K1 K_c1; D̃1 H̃1] of eq. 5.13 into (K1, K_c1, D̃1, H̃1)."""
     return K_hat[:mp, :pm], K_hat[:mp, pm:], K_hat[mp:, :pm], K_hat[mp:, pm:]
@@ -220,7 +218,7 @@ def _polish(cf: CanonicalForm, starts: list[np.ndarray], q: int, region: PoleReg
         viol = region.violation(np.linalg.eigvals(A1h - B1h @ K_hat @ C1h))
         if np.any(viol > 0):
             return 1e6 * (1.0 + float(np.sum(viol)))
-        kw = _eigvec_condition(full(K_hat, K2, Kc2))
+        kw = eigenvector_condition(full(K_hat, K2, Kc2))
         if not np.isfinite(kw):
             return 1e6
         return float(np.log(kw) + gain_weight * np.sum(v**2) / scale**2)
@@ -327,16 +325,6 @@ def _lemma_5_1(A1h: np.ndarray, B1h: np.ndarray, C1h: np.ndarray) -> dict[str, b
             "numerically unreliable for this triple: rescale the states or inputs"
         )
     return {"controllable_A1_B1": ctrb, "observable_A1_C1": obsv}
-
-
-def _shrunk(region: PoleRegion) -> PoleRegion:
-    """``region`` with 1 % margins, so that polished poles stay strictly inside it."""
-    return PoleRegion(
-        re_max=region.re_max * 1.01 if region.re_max is not None else None,
-        re_min=region.re_min * 0.99 if region.re_min is not None else None,
-        abs_max=region.abs_max * 0.99 if region.abs_max is not None else None,
-        zeta_min=min(region.zeta_min * 1.01, 0.999) if region.zeta_min is not None else None,
-    )
 
 
 def _realise(cf: CanonicalForm, triple: DesignTriple, q: int, K_hat: np.ndarray, K2: np.ndarray,
@@ -448,7 +436,7 @@ def design_compensator(triple: DesignTriple, options: CompensatorOptions | None 
     embedded = _static_embedding(cf, q, region, opts.seed)
     if embedded is not None:
         starts.append(embedded)
-    polished = _polish(cf, starts, q, _shrunk(region), gain_weight=1e-2)
+    polished = _polish(cf, starts, q, region.shrunk(0.01, relative=True), gain_weight=1e-2)
     free0 = (np.zeros((m - mp, p - m)), np.zeros((m - mp, q)))
     candidates = [("polished", polished), (placement.method, (starts[0], *free0))]
 

@@ -33,49 +33,56 @@ s = S x̃ (Lemma 6.1). ρ solves ρ = K_f‖y‖ + K_g‖u‖ + K_γ exactly for
 (eq. 6.6 and the bound below eq. 6.10, K_γ = K_a + γ_o/‖K̃2‖).
 """
 
+
 from __future__ import annotations
 
 import math
 import time
-from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import scipy.linalg as sla
-from scipy.optimize import least_squares
 
-from ..analysis import analyze, complex_pairs, invariant_zeros, is_observable
-from ..canonical import null_space, rank_tol
+from ..analysis import analyze, complex_pairs, invariant_zeros
+from ..canonical import (
+    ObserverCanonicalForm,
+    RegularForm,
+    observer_canonical_form,
+    observer_coordinates,
+    rank_tol,
+    regular_form,
+)
 from ..defaults import DEFAULT_MAX_POLE, ZERO_TOL
 from ..errors import DesignError, FlightSmcError, RegionError, StructureError
 from ..formatting import format_complex
-from ..robust import DEFAULT_REGION, PoleRegion, place_state_feedback, robustness_measures
+from ..margins import elementwise_margin, elementwise_sensitivity, worst_direction_abscissa
+from ..robust import (
+    DEFAULT_REGION,
+    PoleRegion,
+    design_uncertainty_distribution,
+    refined_state_feedback,
+    robustness_measures,
+)
 from ..smcdesign import SMCDesign
-from ..straight_line import Expr, IfLe, Max, Prod, Program, Quot, Sqrt
 from ..triple import DesignTriple
+from .observer_equations import (
+    augmented_closed_loop,
+    lemma_6_2,
+    linearised_loop,
+    lyapunov_P2,
+    observer_gain,
+    sliding_motion_poles,
+)
+from .observer_law import ObserverSMCLaw, runtime_law
 
+# The coordinate forms, the law, the gain placement and the sensitivity analysis live beside their concepts
+# (canonical, observer_law, robust, margins, observer_equations) and are re-exported for this module's importers.
 __all__ = [
-    "DEFAULT_OBSERVER_REGION",
-    "DEFAULT_A22S_POLE",
-    "ObserverOptions",
-    "ObserverCanonicalForm",
-    "RegularForm",
-    "ObserverSMCLaw",
-    "observer_canonical_form",
-    "observer_coordinates",
-    "regular_form",
-    "observer_gain",
-    "lyapunov_P2",
-    "sliding_motion_poles",
-    "augmented_closed_loop",
-    "lemma_6_2",
-    "design_uncertainty_distribution",
-    "elementwise_margin",
-    "elementwise_sensitivity",
-    "worst_direction_abscissa",
-    "design_observer",
-    "runtime_law",
+    "DEFAULT_OBSERVER_REGION", "DEFAULT_A22S_POLE", "ObserverOptions", "design_observer",
+    "ObserverCanonicalForm", "RegularForm", "ObserverSMCLaw", "augmented_closed_loop",
+    "design_uncertainty_distribution", "elementwise_margin", "elementwise_sensitivity", "lemma_6_2", "lyapunov_P2",
+    "observer_canonical_form", "observer_coordinates", "observer_gain", "regular_form", "runtime_law",
+    "sliding_motion_poles", "worst_direction_abscissa",
 ]
 
 
@@ -207,710 +214,13 @@ class ObserverOptions:
             object.__setattr__(self, "A22s_poles", poles)
 
 
-# --------------------------------------------------------------------------------------------
-# Coordinate forms
-# --------------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class RegularForm:
-    """The regular form of eq. 3.7: x_r = T_r x with T_r orthogonal, T_r B = [0; B2].
-
-    Attributes
-    ----------
-    T_r : (n, n) ndarray
-        Orthogonal; the identity when B already is [0; B2] (as in the thesis examples).
-    A11, A12, A21, A22 : ndarray
-        Partition of T_r A T_rᵀ with A11 of size n-m.
-    B2 : (m, m) ndarray
-        Nonsingular.
-    """
-
-    T_r: np.ndarray
-    A11: np.ndarray
-    A12: np.ndarray
-    A21: np.ndarray
-    A22: np.ndarray
-    B2: np.ndarray
-
-
-def regular_form(A: np.ndarray, B: np.ndarray, *, rtol: float = 1e-9) -> RegularForm:
-    """Regular form (eq. 3.7) of (A, B) by an orthogonal T_r (QR of B).
-
-    Raises
-    ------
-    StructureError
-        If B does not have full column rank.
-    """
-    A = np.asarray(A, float)
-    B = np.asarray(B, float)
-    n, m = B.shape
-    if rank_tol(B, rtol=rtol) < m:
-        raise StructureError(f"B has rank {rank_tol(B, rtol=rtol)} < m={m}: remove redundant inputs")
-    scale = max(float(np.linalg.norm(B)), 1e-300)
-    top = B[: n - m]
-    if np.all(np.abs(top) <= 1e-14 * scale) and rank_tol(B[n - m:], rtol=rtol) == m:
-        T_r = np.eye(n)
-    else:
-        Q, _ = np.linalg.qr(B, mode="complete")
-        T_r = Q[:, ::-1].T
-    Ar = T_r @ A @ T_r.T
-    Br = T_r @ B
-    return RegularForm(T_r=T_r, A11=Ar[: n - m, : n - m], A12=Ar[: n - m, n - m:],
-                       A21=Ar[n - m:, : n - m], A22=Ar[n - m:, n - m:], B2=Br[n - m:].copy())
-
-
-@dataclass(frozen=True)
-class ObserverCanonicalForm:
-    """The observer canonical form (𝒜, ℬ, 𝒞, K̃) of Proposition 6.1.
-
-    x_o = T x with T = T_b T_c, T_c = [N_c; C] (eq. 6.8) and
-    T_b = [[I, -K̃1 K̃2⁻¹], [0, I]]; then 𝒞 = C T⁻¹ = [0 I_p] and T K = [0; K̃2].
-
-    Attributes
-    ----------
-    T, T_inv : (n, n) ndarray
-        T̃ and its inverse; T_inv = [T1 T2] (eq. 6.16) with T1 of n-p columns.
-    T_c : (n, n) ndarray
-    A11, A12, A21, A22 : ndarray
-        𝒜 partitioned with 𝒜11 of size n-p; eig(𝒜11) are the zeros of (A, K, C).
-    B1, B2 : ndarray
-        ℬ1 (n-p x m) and ℬ2 (p x m).
-    K2 : (p, p) ndarray
-        K̃2 = CK, nonsingular.
-    Lambda : (n-p, p) ndarray
-        K̃1 K̃2⁻¹ (the "observer gain" of the pair (Ã11, Ã21)).
-    """
-
-    T: np.ndarray
-    T_inv: np.ndarray
-    T_c: np.ndarray
-    A11: np.ndarray
-    A12: np.ndarray
-    A21: np.ndarray
-    A22: np.ndarray
-    B1: np.ndarray
-    B2: np.ndarray
-    K2: np.ndarray
-    Lambda: np.ndarray
-
-    @property
-    def T1(self) -> np.ndarray:
-        """First n-p columns of T̃⁻¹ (eq. 6.16): e = T1 e_1 once e_y = 0 (eq. 6.17)."""
-        return self.T_inv[:, : self.A11.shape[0]]
-
-    @property
-    def zeros(self) -> np.ndarray:
-        """eig(𝒜11): the invariant zeros of (A, K, C)."""
-        return np.sort_complex(np.linalg.eigvals(self.A11)) if self.A11.size else np.zeros(0, complex)
-
-
-def observer_coordinates(A: np.ndarray, B: np.ndarray, C: np.ndarray,
-                          *, rtol: float = 1e-9) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """T_c = [N_c; C] of eq. 6.8 with Ã = T_c A T_c⁻¹ and B̃ = T_c B."""
-    p = C.shape[0]
-    if rank_tol(C, rtol=rtol) < p:
-        raise StructureError(f"C has rank {rank_tol(C, rtol=rtol)} < p={p}: remove redundant outputs")
-    N_c = null_space(C, rtol=rtol).T
-    T_c = np.vstack([N_c, C])
-    T_c_inv = np.linalg.inv(T_c)
-    return T_c, T_c @ A @ T_c_inv, T_c @ B
-
-
-def observer_canonical_form(A: np.ndarray, B: np.ndarray, C: np.ndarray, K: np.ndarray,
-                            *, rtol: float = 1e-9) -> ObserverCanonicalForm:
-    """Proposition 6.1: the observer canonical form of (A, B, C, K).
-
-    Parameters
-    ----------
-    A : (n, n) array_like
-    B : (n, m) array_like
-    C : (p, n) array_like
-        Full row rank.
-    K : (n, p) array_like
-        Uncertainty distribution matrix with CK nonsingular (assumption A4).
-
-    Returns
-    -------
-    ObserverCanonicalForm
-
-    Raises
-    ------
-    StructureError
-        If C is rank deficient or rank(CK) < p.
-    DesignError
-        If K has the wrong shape.
-    """
-    A, B, C, K = (np.asarray(M, float) for M in (A, B, C, K))
-    n, p = A.shape[0], C.shape[0]
-    if K.shape != (n, p):
-        raise DesignError(f"K: expected shape {n}x{p} (n x p), got {K.shape[0]}x{K.shape[1]}")
-    T_c, At, Bt = observer_coordinates(A, B, C, rtol=rtol)
-    Kt = T_c @ K
-    K1t, K2t = Kt[: n - p], Kt[n - p:]
-    rank_CK = rank_tol(K2t, rtol=rtol)
-    if rank_CK < p:
-        raise StructureError(
-            f"rank(CK)={rank_CK} < p={p}: assumption A4 of §6.2 needs CK of full rank so that the "
-            "observer canonical form of Proposition 6.1 exists; choose K with CK nonsingular"
-        )
-    Lam = K1t @ np.linalg.inv(K2t)
-    T_b = np.block([[np.eye(n - p), -Lam], [np.zeros((p, n - p)), np.eye(p)]])
-    T = T_b @ T_c
-    T_inv = np.linalg.inv(T)
-    Ao = T @ A @ T_inv
-    Bo = T @ B
-    return ObserverCanonicalForm(
-        T=T, T_inv=T_inv, T_c=T_c,
-        A11=Ao[: n - p, : n - p], A12=Ao[: n - p, n - p:], A21=Ao[n - p:, : n - p], A22=Ao[n - p:, n - p:],
-        B1=Bo[: n - p], B2=Bo[n - p:], K2=K2t, Lambda=Lam,
-    )
-
-
-def observer_gain(ocf: ObserverCanonicalForm, A22s: np.ndarray) -> np.ndarray:
-    """L = T̃⁻¹ [𝒜12; 𝒜22 - A22s] of eq. 6.15, so that T̃(A - LC)T̃⁻¹ = [[𝒜11, 0], [𝒜21, A22s]]."""
-    p = ocf.A22.shape[0]
-    A22s = np.asarray(A22s, float)
-    if A22s.shape != (p, p):
-        raise DesignError(f"A22s: expected shape {p}x{p} (p x p), got {A22s.shape[0]}x{A22s.shape[1]}")
-    return ocf.T_inv @ np.vstack([ocf.A12, ocf.A22 - A22s])
-
-
-def lyapunov_P2(A22s: np.ndarray, Q2: np.ndarray | None = None) -> np.ndarray:
-    """P̃2 > 0 with P̃2 A22s + A22sᵀ P̃2 = -Q̃2 (eq. 6.11), Q̃2 = I by default.
-
-    Raises
-    ------
-    DesignError
-        If A22s is not Hurwitz (then no positive definite P̃2 exists).
-    """
-    A22s = np.asarray(A22s, float)
-    p = A22s.shape[0]
-    Q2 = np.eye(p) if Q2 is None else np.asarray(Q2, float)
-    poles = np.linalg.eigvals(A22s)
-    if np.any(poles.real >= 0):
-        raise DesignError(f"A22s must be Hurwitz (eq. 6.9b), but it has eigenvalues {np.round(poles, 6).tolist()}")
-    P2 = sla.solve_continuous_lyapunov(A22s.T, -Q2)
-    return 0.5 * (P2 + P2.T)
-
-
-def sliding_motion_poles(A: np.ndarray, B: np.ndarray, S: np.ndarray) -> np.ndarray:
-    """Poles of the ideal sliding motion on S x = 0: the n-m eigenvalues of the equivalent
-    dynamics [I - B(SB)⁻¹S] A (eq. 6.25) restricted to ker S.
-
-    Raises
-    ------
-    DesignError
-        If SB is singular.
-    """
-    A, B, S = (np.asarray(M, float) for M in (A, B, S))
-    SB = S @ B
-    if rank_tol(SB) < SB.shape[0]:
-        raise DesignError("SB is singular: the surface S x = 0 admits no equivalent control (eq. 6.21)")
-    Peq = np.eye(A.shape[0]) - B @ np.linalg.solve(SB, S)
-    N = null_space(S)
-    return np.sort_complex(np.linalg.eigvals(N.T @ Peq @ A @ N))
-
-
-def augmented_closed_loop(ocf: ObserverCanonicalForm, rf: RegularForm, K: np.ndarray,
-                          K_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """A_c and Γ of eq. 6.34 for z_1 = [e_1; x̃_1].
-
-    A_c = [[𝒜11, 0], [A_e, A11ˢ]] with A_e = 𝒦1 K̃2⁻¹ 𝒜21 (eq. 6.32), A11ˢ = A11 - A12 K_s and
-    Γ = [0; 𝒦1], 𝒦1 the first n-m rows of T_r K (the unmatched part of K, T = I in eq. 6.4).
-    """
-    n, p = K.shape
-    m = rf.B2.shape[0]
-    K1 = (rf.T_r @ K)[: n - m]
-    A_e = K1 @ np.linalg.solve(ocf.K2, ocf.A21)
-    A11s = rf.A11 - rf.A12 @ K_s
-    A_c = np.block([[ocf.A11, np.zeros((n - p, n - m))], [A_e, A11s]])
-    Gamma = np.vstack([np.zeros((n - p, p)), K1])
-    return A_c, Gamma
-
-
-def lemma_6_2(A_c: np.ndarray, Gamma: np.ndarray, Y_map: np.ndarray, *, K_f: float) -> dict[str, Any]:
-    """The conditions of Lemma 6.2 for the augmented reduced-order closed loop A_c (eq. 6.34).
-
-    Solves P1 A_c + A_cᵀ P1 + I = 0 (eq. 6.43). With ‖F_1‖ < K_f the perturbed Â_c = A_c + Γ_c of
-    eq. 6.37 has Γ_c = Γ F_1 [C T̃1, C T_s] (eq. 6.36), so eq. 6.41 holds with
-    υ = 1 - 2‖P1‖ ‖Γ‖ ‖[C T̃1, C T_s]‖ K_f, which must be positive.
-
-    Parameters
-    ----------
-    A_c, Gamma : ndarray
-        From :func:`augmented_closed_loop`.
-    Y_map : (p, 2n-p-m) ndarray
-        [C T̃1, C T_s]: the output y as a function of z_1 while both sliding modes hold.
-    K_f : float
-
-    Returns
-    -------
-    dict
-        ``holds``, ``A_c_stable``, ``max_real_part``, ``P1_norm``, ``upsilon``, ``K_f_max``
-        (the largest K_f for which υ > 0), ``bound_per_Kd`` (2‖P1^½ Γ‖²‖P1‖²/υ², the radius r of
-        eq. 6.39 per unit K_d², ε → 0) and ``failed`` (which condition fails, or None).
-    """
-    poles = np.linalg.eigvals(A_c) if A_c.size else np.zeros(0, complex)
-    max_re = float(np.max(poles.real)) if poles.size else -math.inf
-    out: dict[str, Any] = {"A_c_stable": bool(max_re < 0), "max_real_part": max_re, "K_f": K_f}
-    if not max_re < 0:
-        out.update(holds=False, P1_norm=math.inf, upsilon=-math.inf, K_f_max=0.0, bound_per_Kd=math.inf,
-                   failed=f"A_c of eq. 6.34 is not Hurwitz (max Re λ = {max_re:.4g})")
-        return out
-    P1 = sla.solve_continuous_lyapunov(A_c.T, -np.eye(A_c.shape[0]))
-    P1 = 0.5 * (P1 + P1.T)
-    P1_norm = float(np.linalg.norm(P1, 2))
-    coupling = 2.0 * P1_norm * float(np.linalg.norm(Gamma, 2)) * float(np.linalg.norm(Y_map, 2))
-    upsilon = 1.0 - coupling * K_f
-    K_f_max = math.inf if coupling == 0 else 1.0 / coupling
-    w, V = np.linalg.eigh(P1)
-    P1_half = (V * np.sqrt(np.maximum(w, 0.0))) @ V.T
-    Kr = float(np.linalg.norm(P1_half @ Gamma, 2))
-    holds = bool(upsilon > 0 and np.min(w) > 0)
-    out.update(
-        holds=holds, P1_norm=P1_norm, P1_min_eig=float(np.min(w)), upsilon=upsilon, K_f_max=K_f_max,
-        bound_per_Kd=(2.0 * Kr**2 * P1_norm**2 / upsilon**2) if upsilon > 0 else math.inf,
-        failed=None if holds else (
-            f"υ = 1 - 2‖P1‖‖Γ‖‖[C T1, C T_s]‖ K_f = {upsilon:.4g} <= 0 (eq. 6.41): K_f={K_f:g} exceeds "
-            f"{K_f_max:.4g}"
-        ),
-    )
-    return out
-
-
-# --------------------------------------------------------------------------------------------
-# Choice of K (assumption A4, §6.6, Appendix C.3)
-# --------------------------------------------------------------------------------------------
-
-
-def _shrunk(region: PoleRegion) -> PoleRegion:
-    """The region pulled 1 % of |re_max| inside (the optimiser aims here)."""
-    assert region.re_max is not None
-    mgn = 0.01 * abs(region.re_max)
-    return PoleRegion(
-        re_max=region.re_max - mgn,
-        re_min=None if region.re_min is None else region.re_min + mgn,
-        abs_max=None if region.abs_max is None else region.abs_max - mgn,
-        zeta_min=None if region.zeta_min is None else min(region.zeta_min + 0.01, 0.999),
-    )
-
-
-_KAPPA_CAP = 1e8
-
-
-def _kappas(M: np.ndarray) -> np.ndarray:
-    """Eigenvalue condition numbers κ_i = ‖y_i‖ for unit right eigenvectors and Y = X⁻¹ (§4.6.2:
-    ν² = n Σ κ_i²; all κ_i = 1 exactly when M is normal), capped at 1e8."""
-    if M.shape[0] <= 1:
-        return np.ones(M.shape[0])
-    _, X = np.linalg.eig(M)
-    X = X / np.linalg.norm(X, axis=0)
-    try:
-        Y = np.linalg.inv(X)
-    except np.linalg.LinAlgError:
-        return np.full(M.shape[0], _KAPPA_CAP)
-    k = np.linalg.norm(Y, axis=1)
-    return np.minimum(np.where(np.isfinite(k), k, _KAPPA_CAP), _KAPPA_CAP)
-
-
-def _gain_scale(A: np.ndarray, B: np.ndarray, region: PoleRegion) -> float:
-    """s0 = (‖A‖₂ + 2|re_max|) / ‖B‖₂: the size of a gain that moves poles by the size of A."""
-    assert region.re_max is not None
-    return (float(np.linalg.norm(A, 2)) + 2.0 * abs(region.re_max)) / max(float(np.linalg.norm(B, 2)), 1e-300)
-
-
-def _nearest_inside(poles: np.ndarray, region: PoleRegion) -> np.ndarray:
-    """Each pole moved to a point of the region near it (used as a minimal-gain placement target)."""
-    aim = _shrunk(region)
-    assert aim.re_max is not None
-    out = []
-    for z in np.asarray(poles, complex):
-        x, y = z.real, abs(z.imag)
-        x = min(x, aim.re_max)
-        if aim.re_min is not None:
-            x = max(x, aim.re_min)
-        if aim.zeta_min is not None and aim.zeta_min > 0:
-            y = min(y, -x * math.sqrt(1 - aim.zeta_min**2) / aim.zeta_min)
-        if aim.abs_max is not None and abs(complex(x, y)) > aim.abs_max:
-            r = aim.abs_max / abs(complex(x, y))
-            x, y = x * r, y * r
-        out.append(complex(x, y if z.imag >= 0 else -y))
-    # scipy's place_poles needs conjugate pairs and distinct real poles
-    out = np.array(out)
-    real = np.abs(out.imag) < 1e-12
-    out[real] = out[real].real
-    for i in np.flatnonzero(real):
-        while np.sum(np.abs(out[real] - out[i]) < 1e-6) > 1:
-            out[i] = out[i] - 1e-3 * abs(aim.re_max)
-    return out
-
-
-def _robust_gain(
-    A: np.ndarray, B: np.ndarray, region: PoleRegion, *, seed: int, time_budget_s: float,
-    extra: Any = None, label: str = "K",
-) -> tuple[np.ndarray, dict[str, Any]]:
-    """Gain K with eig(A - BK) in ``region``, A - BK nearly normal and K moderate (App. C.3, C.16).
-
-    Candidates: :func:`~flightsmc.robust.place_state_feedback` (Theorem 4.1 / eigenvector
-    conditioning, eq. C.9–C.13) with its own small gain weight and with a weight that makes the
-    gain count at its natural scale s0 (:func:`_gain_scale`); a minimal-gain Tits–Yang placement
-    moving only the poles outside the region; each then refined by least squares (App. C.1) on
-
-        J(K) = Σ_i (κ_i(A - BK) - 1)² + (‖K‖_F / s0)² + ‖extra(K)‖²
-
-    with the poles kept in the region by a penalty. The feasible candidate of least J is returned.
-    ``place_state_feedback`` selects by K(W) alone, which for a nearly uncontrollable pair can pick
-    gains thousands of times larger than needed; J keeps that trade visible (C.16).
-
-    Raises
-    ------
-    RegionError
-        If no candidate puts every pole inside the region.
-    """
-    n, m = B.shape
-    s0 = _gain_scale(A, B, region)
-    aim = _shrunk(region)
-    w_pen = 1e3 / abs(region.re_max or 1.0)
-
-    def extra_res(K: np.ndarray) -> np.ndarray:
-        return np.zeros(0) if extra is None else np.asarray(extra(K), float).ravel()
-
-    def J_of(K: np.ndarray) -> float:
-        kap = _kappas(A - B @ K)
-        return float(np.sum((kap - 1.0) ** 2) + np.sum((K / s0) ** 2) + np.sum(extra_res(K) ** 2))
-
-    def residuals(theta: np.ndarray) -> np.ndarray:
-        K = theta.reshape(m, n)
-        M = A - B @ K
-        return np.concatenate([_kappas(M) - 1.0, theta / s0, extra_res(K), w_pen * aim.violation(np.linalg.eigvals(M))])
-
-    t0 = time.perf_counter()
-    cands: list[tuple[str, np.ndarray]] = []
-    last_error: RegionError | None = None
-    for gw in (1e-4, 1.0 / s0**2):
-        try:
-            with np.errstate(all="ignore"):
-                pl = place_state_feedback(A, B, region, seed=seed, gain_weight=gw, time_budget_s=time_budget_s / 3)
-            cands.append((f"place_state_feedback ({pl.method}, gain weight {gw:.3g})", np.array(pl.K)))
-        except RegionError as exc:
-            last_error = exc
-    refined: list[tuple[str, np.ndarray]] = []
-    ranked = sorted(cands, key=lambda c: J_of(c[1]) + (0.0 if region.contains(np.linalg.eigvals(A - B @ c[1]))
-                                                         else 1e12))
-    # Refine the best candidate and, for the least gain that does the job, the open loop (K = 0).
-    for name, K0 in [*ranked[:1], ("zero gain", np.zeros((m, n)))]:
-        if time.perf_counter() - t0 > time_budget_s:
-            break
-        with np.errstate(all="ignore"):
-            res = least_squares(residuals, K0.ravel(), method="trf", max_nfev=80, xtol=1e-10,
-                                ftol=1e-12)
-        refined.append((name + " + least-squares refinement of J (C.16)", res.x.reshape(m, n)))
-    feasible = [(J_of(K), name, K) for name, K in cands + refined if region.contains(np.linalg.eigvals(A - B @ K))]
-    if not feasible:
-        if last_error is not None:
-            raise last_error
-        raise RegionError(f"no gain {label} put all poles of A - B {label} inside the region {region.text()!r}; "
-                          "widen the region")
-    J, name, K = min(feasible, key=lambda f: f[0])
-    return K, {"method": name, "J": J, "gain_scale": s0, "kappa_max": float(np.max(_kappas(A - B @ K))),
-               "gain_norm": float(np.linalg.norm(K)), "n_candidates": len(cands) + len(refined)}
-
-
-def design_uncertainty_distribution(
-    A: np.ndarray, B: np.ndarray, C: np.ndarray, region: PoleRegion, *, B1_weight: float = 1.0,
-    seed: int = 0, time_budget_s: float = 30.0,
-) -> tuple[np.ndarray, dict[str, Any]]:
-    """K (n x p) with (A, K, C) minimum phase, CK = I, zeros robustly in ``region``, K close to B.
-
-    With T_c of eq. 6.8 and K = T_c⁻¹ [Λ; I_p] (so K̃2 = CK = I as in §6.7), the zeros of (A, K, C)
-    are eig(𝒜11), 𝒜11 = Ã11 - Λ Ã21 (Proposition 6.1). Λ is the dual robust state feedback
-    𝒜11ᵀ = Ã11ᵀ - Ã21ᵀ Λᵀ of App. C.3 (:func:`_robust_gain`), with the cost of eq. C.16
-
-        J = Σ_i (κ_i(𝒜11) - 1)² + (‖Λ‖_F / s0)² + β ‖ℬ1‖_F² / ‖B‖_F²,   ℬ1 = B̃1 - Λ B̃2  (C.14)
-
-    (κ_i the eigenvalue condition numbers: the first term is 0 iff 𝒜11 is normal, §4.6.2). In the
-    dual the residual (C.14) is B̃1ᵀ - B̃2ᵀ Λᵀ, with the gain on the right, so it is added here
-    rather than through ``place_state_feedback(B1=, B2=)``. ℬ1 cannot vanish when (A, B, C) has
-    unstable zeros: ℬ1 = 0 means range B ⊂ range K, and then every zero of (A, B, C) is a zero
-    of (A, K, C).
-
-    Parameters
-    ----------
-    A : (n, n) array_like
-    B : (n, m) array_like
-    C : (p, n) array_like
-        Full row rank, p < n.
-    region : PoleRegion
-        Where the zeros of (A, K, C) go.
-    B1_weight : float
-        β of eq. C.16.
-    seed, time_budget_s
-        Passed to the robust placement.
-
-    Returns
-    -------
-    K : (n, p) ndarray
-        With CK = I.
-    info : dict
-        ``method``, ``J``, ``B1_norm`` (‖ℬ1‖₂), ``kappa_max``, ``gain_norm``, ``Lambda``.
-
-    Raises
-    ------
-    StructureError
-        If (A, C) is not observable (then eig(𝒜11) contains the unobservable modes, whatever Λ).
-    RegionError
-        If no Λ puts eig(𝒜11) in the region.
-    """
-    A, B, C = (np.asarray(M, float) for M in (A, B, C))
-    n, p = A.shape[0], C.shape[0]
-    if not is_observable(A, C):
-        raise StructureError("(A, C) is not observable (assumption A3 of §6.2): the unobservable modes are "
-                             "zeros of (A, K, C) for every K; use a minimal realisation or add outputs")
-    T_c, At, Bt = observer_coordinates(A, B, C)
-    q = n - p
-    if q == 0:
-        return np.linalg.solve(T_c, np.eye(p)), {"method": "trivial (p = n)", "B1_norm": 0.0, "J": 0.0}
-    A11t, A21t = At[:q, :q], At[q:, :q]
-    B1t, B2t = Bt[:q], Bt[q:]
-    sb = math.sqrt(B1_weight) / max(float(np.linalg.norm(B)), 1e-300)
-    Kq, info = _robust_gain(A11t.T, A21t.T, region, seed=seed, time_budget_s=time_budget_s,
-                            extra=(lambda Kq: sb * (B1t - Kq.T @ B2t)) if B1_weight > 0 else None, label="Λᵀ")
-    Lam = Kq.T
-    K = np.linalg.solve(T_c, np.vstack([Lam, np.eye(p)]))
-    info.update(B1_norm=float(np.linalg.norm(B1t - Lam @ B2t, 2)), Lambda=Lam)
-    return K, info
-
-
-# --------------------------------------------------------------------------------------------
-# Runtime law
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class ObserverSMCLaw:
-    """The nonlinear compensator of eq. 6.14 with the control law of eq. 6.22.
-
-    State x_c = x̃ (n_xc = n), e_y = y - C x̃ and
-
-    .. code-block:: text
-
-        σ   = K̃2ᵀ P̃2 e_y                             (switching function of the observer, eq. 6.10)
-        ν   = -ρ σ / (‖σ‖ + δ)                         (eq. 6.10 with the boundary layer of eq. 2.33)
-        u   = -(SB)⁻¹ [G_l x̃ + S L e_y - S K ν]        (eq. 6.22, G_l = SA + (α/2) S)
-        x̃'  = A x̃ + B u + L e_y - K ν                 (eq. 6.14a)
-        ρ   = K_f ‖y‖ + K_g ‖u‖ + K_γ                 (eq. 6.6, solved exactly for this u)
-
-    ``s`` is s = S x̃ of eq. 6.19; it obeys ṡ = -(α/2) s, so it stays 0 from x̃(0) = 0.
-    """
-
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    K: np.ndarray
-    L: np.ndarray
-    S: np.ndarray
-    G_l: np.ndarray
-    SB_inv: np.ndarray
-    K2T_P2: np.ndarray
-    M: np.ndarray
-    K_f: float
-    K_g: float
-    K_gamma: float
-    delta: float
-    n_xc: int = field(init=False)
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "n_xc", self.A.shape[0])
-
-    @property
-    def m(self) -> int:
-        return self.B.shape[1]
-
-    @property
-    def p(self) -> int:
-        return self.C.shape[0]
-
-    def e_y(self, y: np.ndarray, xc: np.ndarray) -> np.ndarray:
-        """Output estimation error e_y = y - C x̃."""
-        return np.asarray(y, float) - self.C @ xc
-
-    def sigma(self, y: np.ndarray, xc: np.ndarray) -> np.ndarray:
-        """σ = K̃2ᵀ P̃2 e_y: zero on the observer's sliding surface S_e of eq. 6.13."""
-        return self.K2T_P2 @ self.e_y(y, xc)
-
-    def _evaluate(self, y: np.ndarray, xc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-        y = np.asarray(y, float)
-        ey = y - self.C @ xc
-        sig = self.K2T_P2 @ ey
-        v = sig / (np.linalg.norm(sig) + self.delta)
-        u_lin = -self.SB_inv @ (self.G_l @ xc + self.S @ (self.L @ ey))
-        b = self.M @ v  # u = u_lin - ρ b
-        c = self.K_f * float(np.linalg.norm(y)) + self.K_gamma
-        rho = _rho_fixed_point(c, self.K_g, u_lin, b)
-        return u_lin - rho * b, -rho * v, ey, rho
-
-    def rho(self, y: np.ndarray, xc: np.ndarray) -> float:
-        """ρ(t, u, y) of eq. 6.6/6.10 at this (y, x̃)."""
-        return self._evaluate(y, xc)[3]
-
-    def nu(self, y: np.ndarray, xc: np.ndarray) -> np.ndarray:
-        """The injection ν(e_y) of eq. 6.10 (boundary layer δ)."""
-        return self._evaluate(y, xc)[1]
-
-    def u(self, y: np.ndarray, xc: np.ndarray) -> np.ndarray:
-        """Control of eq. 6.22."""
-        return self._evaluate(y, xc)[0]
-
-    def s(self, y: np.ndarray, xc: np.ndarray) -> np.ndarray:
-        """Switching function s = S x̃ of eq. 6.19."""
-        return self.S @ xc
-
-    def xc_dot(self, y: np.ndarray, xc: np.ndarray) -> np.ndarray:
-        """Compensator dynamics of eq. 6.14a."""
-        u, nu, ey, _ = self._evaluate(y, xc)
-        return self.A @ xc + self.B @ u + self.L @ ey - self.K @ nu
-
-    def stage(self, prog: Program, y: Sequence[Expr], x: Sequence[Expr], tag: str, *,
-              control: bool = True) -> tuple[list[Expr], list[Expr], list[Expr]]:
-        """The law as a straight-line program (:mod:`flightsmc.straight_line`): (u, s, x̃') at (y, x̃).
-
-        With r = ρ σ/(‖σ‖ + δ) = -ν (eq. 6.10): u = -(SB)⁻¹(G_l x̃ + S L e_y) - (SB)⁻¹ S K r (eq. 6.22) and
-        x̃' = A x̃ + B u + L e_y + K r (eq. 6.14a); ρ = K_f ‖y‖ + K_γ, or with K_g > 0 the fixed point of
-        eq. 6.6 as :meth:`_evaluate` solves it. Without ``control`` (only x̃' is wanted: Heun's second
-        stage) and with K_g = 0, u is folded into x̃' = (A + B G_x) x̃ + (L + B G_e) e_y + (K - B M) r,
-        fewer terms where B has few nonzero rows.
-        """
-        ey = prog.affine(f"{tag}ey", [(np.eye(self.p), y), (-self.C, x)])
-        sig = prog.affine(f"{tag}sig", [(self.K2T_P2, ey)])
-        den = prog.let(f"{tag}den", prog.lin([(1.0, prog.norm(f"{tag}nsig", sig))], self.delta))
-        Gx, Ge = -self.SB_inv @ self.G_l, -self.SB_inv @ self.S @ self.L
-        if not control and self.K_g == 0.0:
-            w = prog.let(f"{tag}w", prog.quot(prog.lin([(self.K_f, prog.norm(f"{tag}ny", y) if self.K_f else 0.0)],
-                                                       self.K_gamma), den))
-            r = [prog.let(f"{tag}r{i}", Prod((w, si))) for i, si in enumerate(sig)]
-            B = self.B
-            folded = [(self.A + B @ Gx, x), (self.L + B @ Ge, ey), (self.K - B @ self.M, r)]
-            return [], [], prog.affine(f"{tag}xd", folded)
-        ul = prog.affine(f"{tag}ul", [(Gx, x), (Ge, ey)])
-        c = prog.lin([(self.K_f, prog.norm(f"{tag}ny", y) if self.K_f else 0.0)], self.K_gamma)
-        if self.K_g == 0.0:
-            w = prog.let(f"{tag}w", prog.quot(c, den))  # ρ / (‖σ‖ + δ)
-            r = [prog.let(f"{tag}r{i}", Prod((w, si))) for i, si in enumerate(sig)]
-        else:
-            v = [prog.let(f"{tag}v{i}", Quot(si, den)) for i, si in enumerate(sig)]
-            b = prog.affine(f"{tag}b", [(self.M, v)])
-            rho = prog.let(f"{tag}rho", _rho_fixed_point_expr(prog, tag, prog.let(f"{tag}c", c), self.K_g, ul, b))
-            r = [prog.let(f"{tag}r{i}", Prod((rho, vi))) for i, vi in enumerate(v)]
-        mr = prog.affine(f"{tag}mr", [(self.M, r)])
-        u = [prog.let(f"{tag}u{i}", prog.lin([(1.0, a), (-1.0, b)]))
-             for i, (a, b) in enumerate(zip(ul, mr, strict=True))]
-        s = prog.affine(f"{tag}s", [(self.S, x)])
-        xdot = prog.affine(f"{tag}xd", [(self.A, x), (self.B, u), (self.L, ey), (self.K, r)])
-        return u, s, xdot
-
-
-def _rho_fixed_point(c: float, g: float, a: np.ndarray, b: np.ndarray) -> float:
-    """The ρ >= c with ρ = c + g‖a - ρ b‖ (unique when g‖b‖ < 1).
-
-    (ρ - c)² = g²‖a - ρb‖² is a quadratic whose larger root is the fixed point; its value at
-    ρ = c is <= 0, so that root exists and is >= c.
-    """
-    if g == 0.0:
-        return c
-    bb = float(b @ b)
-    ab = float(a @ b)
-    aa = float(a @ a)
-    g2 = g * g
-    qa = 1.0 - g2 * bb
-    if qa <= 1e-12:  # outside the design's guarantee g‖M‖ < 1: use the bound of ‖u‖ instead
-        return (c + g * math.sqrt(aa)) / max(1.0 - g * math.sqrt(bb), 1e-3)
-    qb = c - g2 * ab
-    disc = max(qb * qb - qa * (c * c - g2 * aa), 0.0)
-    return (qb + math.sqrt(disc)) / qa
-
-
-def _rho_fixed_point_expr(prog: Program, tag: str, c: Expr, g: float, a: Sequence[Expr], b: Sequence[Expr]) -> Expr:
-    """:func:`_rho_fixed_point` as a straight-line expression (both branches, the one taken evaluated)."""
-    dot = lambda name, p, q: prog.let(name, prog.lin([(1.0, Prod((pi, qi))) for pi, qi in zip(p, q, strict=True)]))  # noqa: E731
-    bb, ab, aa = dot(f"{tag}bb", b, b), dot(f"{tag}ab", a, b), dot(f"{tag}aa", a, a)
-    g2 = g * g
-    qa = prog.let(f"{tag}qa", prog.lin([(-g2, bb)], 1.0))
-    qb = prog.let(f"{tag}qb", prog.lin([(1.0, c), (-g2, ab)]))
-    disc = Max((prog.lin([(1.0, Prod((qb, qb))), (-1.0, Prod((qa, prog.lin([(1.0, Prod((c, c))), (-g2, aa)]))))]), 0.0))
-    outside = Quot(prog.lin([(1.0, c), (g, Sqrt(aa))]), Max((prog.lin([(-g, Sqrt(bb))], 1.0), 1e-3)))
-    return IfLe(qa, 1e-12, outside, Quot(prog.lin([(1.0, qb), (1.0, Sqrt(disc))]), qa))
-
-
-def _mat(matrices: Mapping[str, Any], name: str, shape: tuple[int, int]) -> np.ndarray:
-    if name not in matrices:
-        raise DesignError(f"matrices.{name} is missing: an observer design needs K, L, S and P2")
-    M = np.asarray(matrices[name], float)
-    if M.ndim != 2 or M.shape != shape:
-        got = "x".join(str(d) for d in M.shape)
-        raise DesignError(f"matrices.{name} must be {shape[0]}x{shape[1]} for this plant, got {got}")
-    return M
-
-
-def runtime_law(triple: DesignTriple, matrices: Mapping[str, Any], gains: Mapping[str, float]) -> ObserverSMCLaw:
-    """The runtime law (eq. 6.10, 6.14, 6.22) from a design's matrices and gains.
-
-    Raises
-    ------
-    DesignError
-        On a missing matrix, a wrong shape (naming the matrix and the expected shape), or SB
-        singular for this plant.
-    """
-    n, m, p = triple.n, triple.m, triple.p
-    K = _mat(matrices, "K", (n, p))
-    L = _mat(matrices, "L", (n, p))
-    S = _mat(matrices, "S", (m, n))
-    P2 = _mat(matrices, "P2", (p, p))
-    if "A22s" in matrices:
-        _mat(matrices, "A22s", (p, p))
-    if "K_s" in matrices:
-        _mat(matrices, "K_s", (m, n - m))
-    A, B, C = triple.A, triple.B, triple.C
-    SB = S @ B
-    if rank_tol(SB) < m:
-        raise DesignError("SB is singular for this plant: the design does not match the triple")
-    alpha = float(gains.get("alpha", 0.0))
-    SB_inv = np.linalg.inv(SB)
-    G_l = S @ A + 0.5 * alpha * S
-    K2 = C @ K
-    return ObserverSMCLaw(
-        A=A, B=B, C=C, K=K, L=L, S=S, G_l=G_l, SB_inv=SB_inv, K2T_P2=K2.T @ P2,
-        M=SB_inv @ S @ K, K_f=float(gains.get("K_f", 0.0)), K_g=float(gains.get("K_g", 0.0)),
-        K_gamma=float(gains.get("K_gamma", 0.0)), delta=float(gains.get("delta", 1e-3)),
-    )
 
 
 # --------------------------------------------------------------------------------------------
 # Design
 # --------------------------------------------------------------------------------------------
-
-
-def _linearised_loop(A: np.ndarray, B: np.ndarray, C: np.ndarray, K: np.ndarray, L: np.ndarray,
-                     S: np.ndarray, G_l: np.ndarray, G_nu: np.ndarray, *, A_p: np.ndarray | None = None,
-                     B_p: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """The law near the origin, where ν = -G_nu e_y (inside the boundary layer of eq. 2.33).
-
-    Returns the closed loop of [x; x̃] (plant (A_p, B_p, C), compensator designed on (A, B, C))
-    and the compensator's own matrix (y held at zero), whose eigenvalues set the fastest
-    dynamics a sampled implementation must integrate: with u = -(SB)⁻¹[G_l x̃ + S L_i e_y],
-    L_i = L + K G_nu, the compensator is
-    x̃' = [A - B(SB)⁻¹G_l - (I - B(SB)⁻¹S) L_i C] x̃ + (I - B(SB)⁻¹S) L_i y.
-    """
-    n = A.shape[0]
-    A_p = A if A_p is None else A_p
-    B_p = B if B_p is None else B_p
-    SB_inv = np.linalg.inv(S @ B)
-    Linj = L + K @ G_nu
-    Ux = -SB_inv @ S @ Linj @ C
-    Uxc = -SB_inv @ (G_l - S @ Linj @ C)
-    loop = np.block([[A_p + B_p @ Ux, B_p @ Uxc], [B @ Ux + Linj @ C, A + B @ Uxc - Linj @ C]])
-    comp = A - B @ SB_inv @ G_l - (np.eye(n) - B @ SB_inv @ S) @ Linj @ C
-    return loop, comp
 
 
 #: Range searched for the boundary layer δ when it is chosen automatically.
@@ -950,77 +260,7 @@ _SLIDING_RE_MAX = (-0.5, -1.0, -2.0)
 _OBSERVER_RE_MAX = (-2.0, -4.0)
 
 
-def elementwise_sensitivity(A: np.ndarray, B: np.ndarray, Acl: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """First-order sensitivity of the closed-loop poles to relative perturbations of A and B.
 
-    With every entry of A and B scaled by (1 + ε_ij), |ε_ij| <= f, a simple closed-loop pole λ_k
-    moves by dλ_k = Σ ε_ij A_ij a_i b_j + Σ ε_ij B_ij a_i c_j to first order, with a the plant part
-    of its left eigenvector (y_kᴴ x_k = 1), b the plant part of its right eigenvector and c the
-    control it produces (u = U z). So Re λ_k can grow by at most f σ_k with
-    σ_k = Σ |A_ij| |Re a_i b_j| + Σ |B_ij| |Re a_i c_j|.
-
-    Parameters
-    ----------
-    A, B : ndarray
-        Plant matrices.
-    Acl : (n + n_c, n + n_c) ndarray
-        Closed loop whose first n states are the plant's: Acl[:n] = [A + B U_x, B U_c].
-    n : int
-
-    Returns
-    -------
-    re, sigma : ndarray
-        Re λ_k and σ_k for every closed-loop pole.
-    """
-    lam, X = np.linalg.eig(Acl)
-    try:
-        Y = np.linalg.inv(X)
-    except np.linalg.LinAlgError:
-        return lam.real, np.full(lam.size, math.inf)
-    BU = Acl[:n] - np.hstack([A, np.zeros((n, Acl.shape[0] - n))])
-    U = np.linalg.lstsq(B, BU, rcond=None)[0]
-    sigma = np.empty(lam.size)
-    for k in range(lam.size):
-        a, b, c = Y[k, :n], X[:n, k], U @ X[:, k]
-        sigma[k] = (np.sum(np.abs(A) * np.abs(np.real(np.outer(a, b))))
-                    + np.sum(np.abs(B) * np.abs(np.real(np.outer(a, c)))))
-    return lam.real, sigma
-
-
-def elementwise_margin(A: np.ndarray, B: np.ndarray, Acl: np.ndarray, n: int) -> float:
-    """The relative entry perturbation f of A and B that the closed loop survives to first order:
-    min_k (-Re λ_k)/σ_k (:func:`elementwise_sensitivity`)."""
-    re, sigma = elementwise_sensitivity(A, B, Acl, n)
-    with np.errstate(divide="ignore"):
-        return float(np.min(np.where(sigma > 0, -re / sigma, math.inf)))
-
-
-def worst_direction_abscissa(A: np.ndarray, B: np.ndarray, loop: Any, n: int, f: float) -> float:
-    """Largest closed-loop real part over the first-order worst-case entry perturbations of size f.
-
-    For each closed-loop pole λ_k (one of each conjugate pair) the plant is perturbed in the
-    direction that increases Re λ_k most to first order (:func:`elementwise_sensitivity`):
-    ΔA_ij = f sign(A_ij Re a_i b_j) A_ij, ΔB_ij = f sign(B_ij Re a_i c_j) B_ij, and the perturbed
-    loop's spectral abscissa is computed exactly. ``loop(A_p, B_p)`` returns the closed loop with
-    the plant replaced. A negative value means stable under all these structured perturbations.
-    """
-    Acl = loop(A, B)
-    lam, X = np.linalg.eig(Acl)
-    try:
-        Y = np.linalg.inv(X)
-    except np.linalg.LinAlgError:
-        return math.inf
-    BU = Acl[:n] - np.hstack([A, np.zeros((n, Acl.shape[0] - n))])
-    U = np.linalg.lstsq(B, BU, rcond=None)[0]
-    worst = -math.inf
-    for k in range(lam.size):
-        if lam[k].imag < -1e-9:
-            continue
-        a, b, c = Y[k, :n], X[:n, k], U @ X[:, k]
-        dA = f * np.sign(A * np.real(np.outer(a, b))) * A
-        dB = f * np.sign(B * np.real(np.outer(a, c))) * B
-        worst = max(worst, float(np.max(np.linalg.eigvals(loop(A + dA, B + dB)).real)))
-    return worst
 
 
 def design_observer(triple: DesignTriple, options: ObserverOptions | None = None) -> SMCDesign:
@@ -1120,7 +360,7 @@ def design_observer(triple: DesignTriple, options: ObserverOptions | None = None
             Ks_cands.append((reg, K_s_given, {"method": "given"}))
             continue
         try:
-            K_s, ks_info = _robust_gain(rf.A11, rf.A12, reg, seed=opts.seed, time_budget_s=opts.time_budget_s,
+            K_s, ks_info = refined_state_feedback(rf.A11, rf.A12, reg, seed=opts.seed, time_budget_s=opts.time_budget_s,
                                         label="K_s")
             Ks_cands.append((reg, K_s, ks_info))
         except RegionError as exc:
@@ -1261,7 +501,7 @@ def _assemble(triple: DesignTriple, an: Any, rf: RegularForm, opts: ObserverOpti
     K2T_P2 = ocf.K2.T @ P2
 
     def loop(delta: float) -> tuple[np.ndarray, np.ndarray]:
-        return _linearised_loop(A, B, C, K, L, S, G_l, (opts.K_gamma / delta) * K2T_P2)
+        return linearised_loop(A, B, C, K, L, S, G_l, (opts.K_gamma / delta) * K2T_P2)
 
     def speeds(delta: float) -> tuple[float, float]:
         cl, comp = loop(delta)
@@ -1323,7 +563,7 @@ def _assemble(triple: DesignTriple, an: Any, rf: RegularForm, opts: ObserverOpti
     margin = elementwise_margin(A, B, Acl, n)
     G_nu = (opts.K_gamma / delta) * K2T_P2
     worst = worst_direction_abscissa(
-        A, B, lambda Ap, Bp: _linearised_loop(A, B, C, K, L, S, G_l, G_nu, A_p=Ap, B_p=Bp)[0], n, opts.uncertainty)
+        A, B, lambda Ap, Bp: linearised_loop(A, B, C, K, L, S, G_l, G_nu, A_p=Ap, B_p=Bp)[0], n, opts.uncertainty)
     measures = robustness_measures(A_c)
     unstable = [z for z in an.invariant_zeros if z.real >= -ZERO_TOL]
     T_rK = rf.T_r @ K

@@ -25,15 +25,10 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.optimize as so
 
+from ..canonical import RegularForm, observer_canonical_form, observer_coordinates
 from ..flight_tuning import INFEASIBLE, TuningProblem, staged_search
 from ..gusts import DiscreteLoop
-from .observer import (
-    RegularForm,
-    lyapunov_P2,
-    observer_canonical_form,
-    observer_coordinates,
-    observer_gain,
-)
+from .observer_equations import lyapunov_P2, observer_gain
 
 __all__ = ["ObserverParameters", "observer_loop", "tune_observer"]
 

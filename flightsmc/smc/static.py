@@ -30,7 +30,7 @@ from ..analysis import analyze, complex_pairs, require_regular_form_assumptions
 from ..canonical import CanonicalForm, canonical_form
 from ..defaults import DEFAULT_MAX_POLE
 from ..errors import DesignError, StructureError
-from ..robust import DEFAULT_REGION, PoleRegion, place_output_feedback, robustness_measures
+from ..robust import DEFAULT_REGION, PoleRegion, eigenvector_condition, place_output_feedback, robustness_measures
 from ..sampled import (
     DEFAULT_CONTROLLER_HZ,
     SampledRequirement,
@@ -289,13 +289,6 @@ def design_N(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarray, *, alph
     return best
 
 
-def _eigvec_condition(M: np.ndarray) -> float:
-    """K(W) of §4.6.2: 2-norm condition number of the unit-norm eigenvector matrix of M."""
-    _, W = np.linalg.eig(M)
-    W = W / np.linalg.norm(W, axis=0)
-    return float(np.linalg.cond(W))
-
-
 def default_reach_rate(sliding_poles: np.ndarray, opts: StaticOptions) -> float:
     """The reaching-rate bound: ``opts.reach_rate`` or 3 max|λ_sliding| capped at max_pole/3."""
     if opts.reach_rate is not None:
@@ -327,7 +320,7 @@ def _polish_K(cf: CanonicalForm, K0: np.ndarray, region: PoleRegion, *, gain_wei
             viol = region.violation(np.linalg.eigvals(A11t - A122 @ K @ C1t))
             if np.any(viol > 0):
                 return 1e6 * (1.0 + float(np.sum(viol)))
-        kw = _eigvec_condition(cf.sliding_matrix(K))
+        kw = eigenvector_condition(cf.sliding_matrix(K))
         J = float(np.log(kw) + gain_weight * np.sum(K**2) / K0_norm2) if np.isfinite(kw) else 1e6
         if J < best["J"]:
             best["J"], best["k"] = J, k.copy()
@@ -359,7 +352,7 @@ def _whole_sliding_matrix_search(cf: CanonicalForm, K: np.ndarray, region: PoleR
         whole = place_output_feedback(cf.A11, cf.A12, cf.C1, region, seed=seed)
     except DesignError:
         return K, "working triple"
-    if _eigvec_condition(cf.sliding_matrix(whole.K)) < _eigvec_condition(cf.sliding_matrix(K)):
+    if eigenvector_condition(cf.sliding_matrix(whole.K)) < eigenvector_condition(cf.sliding_matrix(K)):
         return whole.K, f"whole sliding matrix ({whole.method})"
     return K, "working triple"
 
