@@ -321,3 +321,52 @@ def test_state_feedback_b1_residual_is_reduced():
 def test_state_feedback_b1_without_b2_is_an_error():
     with pytest.raises(DesignError, match="give both"):
         place_state_feedback(np.eye(2), np.eye(2), DEFAULT_REGION, B1=np.ones((2, 1)))
+
+
+# --------------------------------------------------------------------------------------------
+# The shared pieces (issue 16): one shrink rule, one K(W), one kappa_i
+# --------------------------------------------------------------------------------------------
+
+
+def test_shrunk_moves_each_bound_inwards_by_the_margin():
+    region = PoleRegion(re_max=-0.5, re_min=-8.0, abs_max=20.0, zeta_min=0.4)
+    aim = region.shrunk(0.05)
+    assert (aim.re_max, aim.re_min, aim.abs_max) == pytest.approx((-0.55, -7.95, 19.95), abs=1e-15)
+    assert aim.zeta_min == pytest.approx(0.41, abs=1e-15)
+    # every point of the shrunk region is inside the region, and the boundary of the region is not
+    assert region.contains([-0.55, -7.95, complex(-3.0, 1.0)])
+    assert not aim.contains([-0.5, -8.0])
+    assert PoleRegion(re_max=-1.0).shrunk(0.1) == PoleRegion(re_max=-1.1)  # unset bounds stay unset
+    assert PoleRegion(re_max=-1.0, zeta_min=0.995).shrunk(0.1).zeta_min == 0.999
+
+
+def test_shrunk_relative_scales_each_bound_by_the_fraction():
+    region = PoleRegion(re_max=-0.5, re_min=-8.0, abs_max=20.0, zeta_min=0.4)
+    aim = region.shrunk(0.01, relative=True)
+    assert (aim.re_max, aim.re_min, aim.abs_max, aim.zeta_min) == pytest.approx(
+        (-0.505, -7.92, 19.8, 0.404), rel=1e-15)
+
+
+def test_eigenvector_condition_is_numpy_cond_of_the_unit_eigenvectors():
+    from flightsmc.robust import eigenvector_condition
+
+    rng = np.random.default_rng(3)
+    for n in (2, 4, 7):
+        M = rng.normal(size=(n, n))
+        _, W = np.linalg.eig(M)
+        assert eigenvector_condition(M) == np.linalg.cond(W / np.linalg.norm(W, axis=0))
+    assert eigenvector_condition(np.array([[-3.0]])) == 1.0
+    assert eigenvector_condition(np.array([[-1.0, 1.0], [0.0, -1.0]])) > 1e7  # a Jordan block: W (nearly) singular
+
+
+def test_eigenvalue_conditions_are_one_for_a_normal_matrix_and_capped():
+    from flightsmc.robust import eigenvalue_conditions
+
+    Q, _ = np.linalg.qr(np.random.default_rng(4).normal(size=(4, 4)))
+    normal = Q @ np.diag([-1.0, -2.0, -3.0, -4.0]) @ Q.T
+    assert eigenvalue_conditions(normal) == pytest.approx(np.ones(4), abs=1e-10)
+    jordan = np.array([[-1.0, 1.0], [0.0, -1.0]])
+    assert np.all(eigenvalue_conditions(jordan, cap=1e3) == 1e3)
+    # nu^2 = n sum kappa_i^2 (§4.6.2) on a non-normal matrix
+    M = np.array([[-1.0, 5.0, 0.0], [0.0, -2.0, 3.0], [0.0, 0.0, -4.0]])
+    assert robustness_measures(M).nu == pytest.approx(math.sqrt(3 * np.sum(eigenvalue_conditions(M) ** 2)), rel=1e-9)

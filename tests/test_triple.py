@@ -93,3 +93,16 @@ def test_select_by_name():
     assert s.units == {"q": "rad/s", "u": "ft/s"}
     with pytest.raises(TripleError, match=r"no signal named 'r'; the triple has \['u', 'w', 'q'\]"):
         t.select(states=["r"])
+
+
+def test_as_matrix_is_the_one_validator_for_the_designs_too():
+    from flightsmc.errors import DesignError
+    from flightsmc.triple import as_matrix
+
+    with pytest.raises(DesignError, match=r"Ac: expected a square matrix, got 1x2"):
+        as_matrix([[1.0, 2.0]], "Ac", square=True, error=DesignError)
+    with pytest.raises(DesignError, match=r"K: expected finite numbers, got nan at row 0, column 1"):
+        as_matrix([[1.0, float("nan")]], "K", error=DesignError)
+    Z = as_matrix([[1j, 2.0]], "Z", complex_ok=True)
+    assert Z.dtype == complex and Z[0, 0] == 1j and not Z.flags.writeable
+    assert as_matrix([[1, 2]], "R", complex_ok=True).dtype == float

@@ -275,6 +275,15 @@ def levenberg_marquardt(
     scaled form of C.3 with :math:`\\omega_i = 1`): a step is kept only when it lowers the
     cost, :math:`\\lambda_i` shrinks after a success and grows tenfold after a failure. At most
     ``nfev`` evaluations of ``f``, which returns the residual and its Jacobian.
+
+    Why not :func:`scipy.optimize.least_squares`: it is a different iteration (MINPACK's trust
+    region, its own scaling and stopping rules), so swapping it in moves every design. Measured
+    (``least_squares(method="lm")``, the same analytic Jacobians and evaluation budget, region
+    re_max=-1, abs_max=30) on the thesis example triples and the tests' random triples: of 12
+    placements both solve, K(W) changed in 10 (by -61 % to +66 %; lower in 7, higher in 3), ‖K‖ by
+    up to 2.7x, and one placement (6.7.1 output feedback) became feasible. A change of optimiser is
+    a change of the designs, to be made on purpose with the thesis-reference tests re-judged, not
+    in a refactor; this one keeps the behaviour.
     """
     r, J = f(x)
     cost = float(r @ r)
