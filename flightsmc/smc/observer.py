@@ -7,19 +7,25 @@ Design procedure (§6.3–6.5, Appendix C.3):
    (assumption A4, eq. 6.2): in the observer canonical form of Proposition 6.1 the zeros of
    (A, K, C) are the eigenvalues of 𝒜11 = Ã11 - Λ Ã21 with Λ = K̃1 K̃2⁻¹, so Λ is a robust
    "observer gain" of the pair (Ã11, Ã21) that puts those zeros in a region, keeps 𝒜11 as
-   normal as possible and ‖ℬ1‖ = ‖B̃1 - Λ B̃2‖ small (K close to B, §6.6, eq. C.14–C.16);
+   normal as possible and ‖ℬ1‖ = ‖B̃1 - Λ B̃2‖ small (K close to B, §6.6, eq. C.14–C.16):
+   :func:`flightsmc.robust.design_uncertainty_distribution`;
 2. the stable A22s, P̃2 of the Lyapunov equation 6.11 and the observer gain L of eq. 6.15,
    so that eig(A - LC) = eig(𝒜11) ∪ eig(A22s);
 3. K_s for the pair (A11, A12) of the regular form (eq. 3.7) by robust state feedback
-   (:func:`flightsmc.robust.place_state_feedback`, App. C.3), S = S2 [K_s I] T_r (eq. 6.28, S2 = I);
+   (:func:`flightsmc.robust.refined_state_feedback`, App. C.3), S = S2 [K_s I] T_r (eq. 6.28, S2 = I);
 4. the control law u of eq. 6.22 with G_l = SA + (α/2)S, the injection ν(e_y) of eq. 6.10 with the
    boundary layer of eq. 2.33, δ chosen (unless given) so that no linearised closed-loop pole is
    faster than ``max_pole``;
 5. Lemma 6.2 on the augmented reduced-order closed loop A_c of eq. 6.34 as a self-check;
 6. when no regions are given, a few sliding/observer regions are designed and the combination
    whose linearised loop is most robust to ±10 % entry perturbations of A and B
-   (:func:`worst_direction_abscissa`) is kept, preferring a compensator no faster than max_pole
-   (so that a 100 Hz sampled controller can integrate it).
+   (:func:`flightsmc.margins.worst_direction_abscissa`) is kept, preferring a compensator no faster
+   than max_pole (so that a 100 Hz sampled controller can integrate it).
+
+This module is the procedure; its pieces live beside their concepts: the coordinate forms in
+:mod:`flightsmc.canonical`, the closed-form equations (L, P̃2, A_c, Lemma 6.2) in
+:mod:`~flightsmc.smc.observer_equations`, the gain placements in :mod:`flightsmc.robust`, the
+perturbation analysis in :mod:`flightsmc.margins` and the runtime law in :mod:`~flightsmc.smc.observer_law`.
 
 Sign convention. The thesis defines e_1 = x_1 - x̃_1, e_y = y - ỹ (after eq. 6.11) and states the
 error dynamics 6.12; the compensator that produces exactly those error dynamics is
