@@ -11,7 +11,9 @@ Writes
     folder is missing or not writable; :func:`atomic_path` / :func:`atomic_write` write a file as
     a temporary file beside the target, then rename it over the target (a reader never sees half a
     file, a failure leaves nothing); :class:`StagedOutputs` does that for several files at once,
-    renaming them only when all were written.
+    renaming them only when all were written; :func:`write_json` / :func:`json_text`: strict JSON
+    (numpy values as lists and numbers, non-finite floats as ``"inf"``, ``"-inf"``, ``"nan"``:
+    :data:`NON_FINITE_JSON`) for every JSON file flightsmc writes.
 Reads
     :func:`read_json` / :func:`parse_json`: JSON with a size and a nesting-depth bound;
     :func:`number`: a finite number (not a boolean) within a range; :func:`check_keys`: unknown keys
@@ -39,6 +41,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from .errors import FlightSmcError, OutputError
 
 __all__ = [
@@ -51,6 +55,11 @@ __all__ = [
     "check_output_dir",
     "atomic_path",
     "atomic_write",
+    "NON_FINITE_JSON",
+    "json_number",
+    "to_jsonable",
+    "json_text",
+    "write_json",
     "StagedOutputs",
     "read_json",
     "parse_json",
@@ -231,6 +240,51 @@ def atomic_write(path: str | Path, data: str | bytes, option: str = "output", *,
     with atomic_path(path, option, parents=parents) as tmp:
         tmp.write_bytes(data.encode() if isinstance(data, str) else data)
     return Path(path)
+
+
+#: Non-finite floats in flightsmc's JSON files: these strings, so that every file is strict JSON
+#: (``allow_nan=False``) and reads back to the same floats, sign included.
+NON_FINITE_JSON = {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}
+
+
+def json_number(v: float) -> float | str:
+    """``v`` as written to JSON: the float itself, or ``"inf"``, ``"-inf"``, ``"nan"``."""
+    if math.isfinite(v):
+        return v
+    return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
+
+
+def to_jsonable(value: Any) -> Any:
+    """``value`` ready for strict JSON: numpy arrays and scalars as lists and numbers, complex numbers
+    as ``[re, im]`` pairs, non-finite floats as :data:`NON_FINITE_JSON` strings, objects with
+    ``to_dict()`` as their dicts."""
+    if isinstance(value, Mapping):
+        return {str(k): to_jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        if np.iscomplexobj(value):
+            return [[float(v.real), float(v.imag)] for v in value.ravel()]
+        return to_jsonable(value.tolist())
+    if isinstance(value, (complex, np.complexfloating)):
+        return [float(value.real), float(value.imag)]
+    if isinstance(value, np.generic):
+        return to_jsonable(value.item())
+    if isinstance(value, float):
+        return json_number(value)
+    if hasattr(value, "to_dict"):
+        return to_jsonable(value.to_dict())
+    return value
+
+
+def json_text(value: Any, *, indent: int | None = 1) -> str:
+    """``value`` (:func:`to_jsonable`) as strict JSON text ending in a newline (one line with ``indent=None``)."""
+    return json.dumps(to_jsonable(value), indent=indent, allow_nan=False) + "\n"
+
+
+def write_json(path: str | Path, value: Any, option: str = "output", *, parents: bool = False) -> Path:
+    """Write ``value`` as a strict JSON file (:func:`json_text`), atomically (:func:`atomic_write`)."""
+    return atomic_write(path, json_text(value), option, parents=parents)
 
 
 class StagedOutputs:

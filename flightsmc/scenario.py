@@ -10,7 +10,6 @@ a table.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -24,7 +23,7 @@ from .errors import FlightSmcError, SimulationError
 from .flight.closed_loop import Command, FlightConfig, FlightRun, Turbulence, fly
 from .formatting import format_complex
 from .record import write_recording
-from .safe_io import atomic_write, controller_frames
+from .safe_io import controller_frames, write_json
 from .smcdesign import SMCDesign
 
 __all__ = ["ScenarioSpec", "prepare_output_dir", "design_for", "design_scenario", "run_scenario", "scenario_main",
@@ -183,7 +182,7 @@ def fly_points(design: SMCDesign, ac: Any, trims: Sequence[Any], base: FlightCon
         metrics = dict(run.metrics) | {"flight_point": tp.flight_point.label, "design_point": design_point,
                                        "method": design.method, "seed": seed, "wall_time_s": wall,
                                        "rrd": str(rrd)}
-        atomic_write(out / f"{stem}.metrics.json", json.dumps(metrics, indent=1) + "\n", "metrics file")
+        write_json(out / f"{stem}.metrics.json", metrics, "metrics file")
         rows.append(run_summary_row(run, rrd))
         say(f"[{name}] flew {tp.flight_point.label}: {run.end_reason} ({wall:.1f} s wall for {run.t[-1]:.0f} s)")
     return rows
@@ -263,7 +262,7 @@ def run_scenario(spec: ScenarioSpec, *, out: Path, duration_s: float | None = No
     rows = fly_points(design, ac, trims, base, out=out, name=spec.name, seed=seed, controller=controller, say=say)
     summary = {"scenario": spec.name, "aircraft": ac.name, "channel": spec.channel,
                "design_point": spec.design_point, "method": design.method, "seed": seed, "runs": rows}
-    atomic_write(out / "summary.json", json.dumps(summary, indent=1) + "\n", "summary file")
+    write_json(out / "summary.json", summary, "summary file")
     if not quiet:
         print_table(summary)
     return summary
@@ -404,7 +403,7 @@ def fly_design_file(path: str | Path, *, points: Sequence[str] | None, out: Path
     summary = {"design": str(path), "aircraft": ac.name, "channel": op["channel"],
                "design_point": op.get("flight_point"), "method": design.method, "seed": seed,
                "controller": controller, "runs": rows}
-    atomic_write(out / "summary.json", json.dumps(summary, indent=1) + "\n", "summary file")
+    write_json(out / "summary.json", summary, "summary file")
     if not quiet:
         print_table(summary)
     return summary

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,8 +12,8 @@ import numpy as np
 from .analysis import complex_pairs
 from .errors import DesignError, FlightSmcError, TripleError
 from .integral import DEFAULT_TRACKING_TIME_S, integral_law, plant_of
-from .safe_io import atomic_write, check_keys, number, read_json
-from .triple import MAX_ENTRY, DesignTriple, as_matrix, check_entries, to_jsonable
+from .safe_io import NON_FINITE_JSON, check_keys, json_number, number, read_json, to_jsonable, write_json
+from .triple import MAX_ENTRY, DesignTriple, as_matrix, check_entries
 
 __all__ = ["DESIGN_FORMAT", "DESIGN_KEYS", "GAIN_RANGES", "SMCDesign", "load_design", "register_law"]
 
@@ -47,11 +45,6 @@ def register_law(method: str, factory: Callable[..., Any]) -> None:
     _LAWS[method] = factory
 
 
-#: Non-finite numbers in ``robustness`` (an infinite gain margin, the NaN range of a loop that fails) are
-#: written as these strings, so that design.json stays strict JSON and reads back to the same floats.
-_NON_FINITE = {"inf": math.inf, "-inf": -math.inf, "nan": math.nan}
-
-
 def numbers_to_json(value: Any) -> Any:
     """A tree of mappings, lists and numbers with every number a float and non-finite ones as
     ``"inf"``, ``"-inf"``, ``"nan"``."""
@@ -59,10 +52,7 @@ def numbers_to_json(value: Any) -> Any:
         return {str(k): numbers_to_json(v) for k, v in value.items()}
     if isinstance(value, (list, tuple, np.ndarray)):
         return [numbers_to_json(v) for v in value]
-    v = float(value)
-    if math.isfinite(v):
-        return v
-    return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
+    return json_number(float(value))
 
 
 def numbers_from_json(value: Any, name: str) -> Any:
@@ -71,8 +61,8 @@ def numbers_from_json(value: Any, name: str) -> Any:
         return {str(k): numbers_from_json(v, f"{name}.{k}") for k, v in value.items()}
     if isinstance(value, list):
         return [numbers_from_json(v, f"{name}[{i}]") for i, v in enumerate(value)]
-    if isinstance(value, str) and value in _NON_FINITE:
-        return _NON_FINITE[value]
+    if isinstance(value, str) and value in NON_FINITE_JSON:
+        return NON_FINITE_JSON[value]
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         return float(value)
     raise DesignError(f"{name}: expected a number (or \"inf\", \"-inf\", \"nan\"), got {value!r}")
@@ -180,7 +170,7 @@ class SMCDesign:
 
     def save(self, path: str | Path) -> Path:
         """Write the design JSON (atomically: a temporary file, then a rename)."""
-        return atomic_write(path, json.dumps(self.to_dict(), indent=1) + "\n", "design file")
+        return write_json(path, self.to_dict(), "design file")
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "design") -> SMCDesign:

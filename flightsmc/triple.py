@@ -11,7 +11,6 @@ from python-control's :class:`control.StateSpace`, keeping the signal names.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -21,10 +20,9 @@ from typing import Any
 import numpy as np
 
 from .errors import TripleError
-from .safe_io import atomic_write, check_keys, number, read_json
+from .safe_io import check_keys, number, read_json, to_jsonable, write_json
 
-__all__ = ["TRIPLE_FORMAT", "TRIPLE_KEYS", "MAX_ENTRY", "DesignTriple", "as_matrix", "check_entries", "load_triple",
-           "to_jsonable"]
+__all__ = ["TRIPLE_FORMAT", "TRIPLE_KEYS", "MAX_ENTRY", "DesignTriple", "as_matrix", "check_entries", "load_triple"]
 
 TRIPLE_FORMAT = "flightsmc.triple/1"
 
@@ -349,7 +347,7 @@ class DesignTriple:
 
     def save(self, path: str | Path) -> Path:
         """Write ``flightsmc.triple/1`` JSON to ``path`` (atomically: a temporary file, then a rename)."""
-        return atomic_write(path, json.dumps(self.to_dict(), indent=1) + "\n", "triple file")
+        return write_json(path, self.to_dict(), "triple file")
 
     # -- python-control -----------------------------------------------------------------------
     def to_statespace(self) -> Any:
@@ -377,28 +375,6 @@ class DesignTriple:
             states=tuple(sys.state_labels), inputs=tuple(sys.input_labels),
             outputs=tuple(sys.output_labels), units=units or {}, operating_point=operating_point or {},
         )
-
-
-def to_jsonable(value: Any) -> Any:
-    """``value`` with numpy arrays and scalars as lists and numbers, complex numbers as ``[re, im]``
-    pairs, non-finite floats as ``None``, and objects with ``to_dict()`` as their dicts."""
-    if isinstance(value, Mapping):
-        return {str(k): to_jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [to_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        if np.iscomplexobj(value):
-            return [[float(v.real), float(v.imag)] for v in value.ravel()]
-        return to_jsonable(value.tolist())
-    if isinstance(value, (complex, np.complexfloating)):
-        return [float(value.real), float(value.imag)]
-    if isinstance(value, np.generic):
-        return to_jsonable(value.item())
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if hasattr(value, "to_dict"):
-        return to_jsonable(value.to_dict())
-    return value
 
 
 def load_triple(path: str | Path) -> DesignTriple:

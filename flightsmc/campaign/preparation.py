@@ -32,9 +32,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import CampaignError, FlightSmcError
-from ..safe_io import check_output_dir, confined, controller_frames, plain_name, read_json
+from ..safe_io import check_output_dir, confined, controller_frames, plain_name, read_json, write_json
 from .definition import Campaign, ControllerSpec
-from .results import write_json
 
 __all__ = ["prepare_campaign", "reference_model", "load_reference"]
 
@@ -161,7 +160,7 @@ def prepare_campaign(campaign: Campaign, out: Path, *, say: Any = None) -> dict[
                              "fingerprint": fp, "definition": campaign.definition()}
     for path, data in writes.items():
         path.parent.mkdir(parents=True, exist_ok=True)
-        write_json(path, data)
+        write_json(path, data, "campaign file")
     return {"trims": trims, "designs": designs, "references": references}
 
 

@@ -14,24 +14,18 @@ skipped, any other line that is not a row is an error naming the file and the li
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 from ..errors import CampaignError
-from ..safe_io import StagedOutputs, atomic_write, parse_json
+from ..safe_io import StagedOutputs, json_text, parse_json
 from .definition import MAX_RUNS
 
-__all__ = ["RESULTS", "iter_results", "read_results", "rewrite_results", "write_json"]
+__all__ = ["RESULTS", "iter_results", "read_results", "rewrite_results"]
 
 RESULTS = "results.jsonl"
-
-
-def write_json(path: Path, data: Any) -> None:
-    """Write a JSON file of the campaign's output folder (atomically)."""
-    atomic_write(path, json.dumps(data, indent=1) + "\n", "campaign file")
 
 
 _ROW_STATUS = ("ok", "failed")
@@ -125,5 +119,5 @@ def rewrite_results(path: Path, retry_failed: bool) -> set[int]:
         with tmp.open("w") as fh:
             for k, row in enumerate(iter_results(path)):
                 if row["run_id"] in keep and last[row["run_id"]][0] == k:
-                    fh.write(json.dumps(row) + "\n")
+                    fh.write(json_text(row, indent=None))
     return keep

@@ -38,7 +38,6 @@ rerun the same command to resume). Exit status: 0 all runs ok, 1 all runs flown 
 from __future__ import annotations
 
 import itertools
-import json
 import logging
 import os
 import re
@@ -52,7 +51,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import CampaignError
-from ..safe_io import FolderLock, atomic_write, check_output_dir, confined
+from ..safe_io import FolderLock, atomic_write, check_output_dir, confined, json_text
 from .definition import MAX_RUNS, Campaign
 from .preparation import prepare_campaign
 from .results import RESULTS, iter_results, read_results, rewrite_results
@@ -274,10 +273,10 @@ def run_campaign(campaign: Campaign, out: str | Path, *, workers: int | None = N
         client = None  # closed by _run_todo
         if result.ran:
             with (out / "timing.jsonl").open("a") as fh:
-                fh.write(json.dumps({"runs": result.ran, "workers": result.workers, "run_phase_s": result.run_phase_s,
-                                     "wall_s": result.wall_s, "runs_per_s": result.runs_per_s,
-                                     "controller": campaign.controller, "finished": result.finished,
-                                     "scheduler": scheduler or "LocalCluster"}) + "\n")
+                fh.write(json_text({"runs": result.ran, "workers": result.workers, "run_phase_s": result.run_phase_s,
+                                    "wall_s": result.wall_s, "runs_per_s": result.runs_per_s,
+                                    "controller": campaign.controller, "finished": result.finished,
+                                    "scheduler": scheduler or "LocalCluster"}, indent=None))
         write_summary(out, iter_results(path), campaign=campaign)
         return result
     finally:
@@ -352,7 +351,7 @@ def _run_todo(campaign: Campaign, context: Mapping[str, Any], out: Path, path: P
                         target.parent.mkdir(exist_ok=True)
                         atomic_write(target, outcome["rrd"], "recording")
                         row["rrd"] = str(target)
-                    fh.write(json.dumps(row) + "\n")
+                    fh.write(json_text(row, indent=None))
                     fh.flush()
                     os.fsync(fh.fileno())
                     ran += 1

@@ -23,10 +23,9 @@ from typing import Any
 import numpy as np
 
 from ..errors import CampaignError, FlightSmcError
-from ..safe_io import atomic_write, read_json
+from ..safe_io import atomic_write, read_json, to_jsonable, write_json
 from .definition import Campaign
 from .figures import envelope_png, montecarlo_png
-from .results import write_json
 
 __all__ = ["summarise", "compare", "format_summary", "write_summary", "RECORDING", "MAX_RECORDED_RUNS"]
 
@@ -339,21 +338,12 @@ def write_summary(out: str | Path, rows: Mapping[int, Mapping[str, Any]] | Itera
                               label=f"{label} [{unit}]")
         pngs.append(path.name)
     recording = _write_recording(out, col, name, aircraft)
-    summary = {"campaign": campaign.name if campaign else None, "reference": reference, "table": _json_safe(table),
+    summary = {"campaign": campaign.name if campaign else None, "reference": reference, "table": to_jsonable(table),
                "plots": pngs, "recording": recording}
     comparison = compare(table)
     if comparison:
-        summary["comparison"] = _json_safe(comparison)
-    write_json(out / "summary.json", summary)
+        summary["comparison"] = to_jsonable(comparison)
+    write_json(out / "summary.json", summary, "campaign file")
     return summary
 
-
-def _json_safe(v: Any) -> Any:
-    if isinstance(v, Mapping):
-        return {k: _json_safe(x) for k, x in v.items()}
-    if isinstance(v, list):
-        return [_json_safe(x) for x in v]
-    if isinstance(v, float) and not math.isfinite(v):
-        return "inf" if v > 0 else ("-inf" if v < 0 else "nan")
-    return v
 

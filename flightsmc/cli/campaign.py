@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -21,7 +20,7 @@ from ..campaign import (
     write_summary,
 )
 from ..errors import CampaignError
-from ..safe_io import FolderLock, cli_number
+from ..safe_io import FolderLock, cli_number, json_text
 
 __all__ = ["register"]
 
@@ -107,5 +106,5 @@ def _cmd_rerun(args: argparse.Namespace) -> int:
     with FolderLock(args.out, f"campaign {campaign.name}", CampaignError, command=f"campaign rerun {args.file}"):
         context = prepare_campaign(campaign, args.out)
         row = execute_run(task_for(campaign, context, args.run_id, args.out, args.record))
-    print(json.dumps(row, indent=1))
+    print(json_text(row), end="")
     return 0 if row["status"] == "ok" else 1

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 import numpy as np
@@ -11,7 +10,7 @@ import numpy as np
 from ..defaults import MAX_DURATION_S
 from ..errors import SimulationError
 from ..formatting import format_complex
-from ..safe_io import StagedOutputs, cli_number
+from ..safe_io import StagedOutputs, cli_number, json_text
 
 __all__ = ["register", "parse_vector", "design_triple", "margin_lines", "MAX_DURATION_S", "MAX_STATE"]
 
@@ -47,7 +46,7 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     triple = load_triple(args.triple)
     an = analyze(triple)
     if args.json:
-        print(json.dumps(an.to_dict(), indent=1))
+        print(json_text(an.to_dict()), end="")
     else:
         print(an.summary())
     return 0
@@ -168,7 +167,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             )
             write_recording(staged.path(args.rrd), record)
         if args.metrics:
-            staged.write(args.metrics, json.dumps(m, indent=1) + "\n")
+            staged.write(args.metrics, json_text(m))
     for option, path in (("--metrics", args.metrics), ("--rrd", args.rrd)):
         if path:
             print(f"wrote {path}" + (f" (view with: rerun {path})" if option == "--rrd" else ""))

@@ -15,7 +15,6 @@ model's own flight control system is part of the plant (catalogue default otherw
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 from typing import Any
@@ -24,7 +23,7 @@ import numpy as np
 
 from ..errors import FlightSmcError, LinearisationError, TrimError
 from ..formatting import format_complex
-from ..safe_io import atomic_write, check_output_dir, check_output_file, cli_number
+from ..safe_io import check_output_dir, check_output_file, cli_number, write_json
 from ..triple import DesignTriple
 
 __all__ = ["register"]
@@ -111,7 +110,7 @@ def _cmd_trim(args: argparse.Namespace) -> int:
     print("  inputs:    " + "  ".join(f"{k} {v:.5f}" for k, v in tp.inputs.items()))
     print("  controls:  " + "  ".join(f"{k} {v:.5f}" for k, v in tp.controls.items()))
     if args.output is not None:
-        atomic_write(args.output, json.dumps(tp.to_dict(), indent=1) + "\n", "-o")
+        write_json(args.output, tp.to_dict(), "-o")
         print(f"  wrote {args.output}")
     return 0
 
