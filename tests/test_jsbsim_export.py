@@ -9,10 +9,8 @@ the system runs the law's own straight-line program (flightsmc.straight_line), t
 runner executes, and samples the measurements at the end of the previous frame as the Python runner does.
 """
 
-import argparse
 import json
 import re
-import sys
 import xml.etree.ElementTree as ET
 from dataclasses import replace
 from pathlib import Path
@@ -20,8 +18,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from flightsmc.catalogue import load_scenario
+from flightsmc.cli import build_parser
 from flightsmc.errors import DesignError, SimulationError
-from flightsmc.flight import jsbsim_export
 from flightsmc.flight.closed_loop import Command, FlightConfig, Turbulence, fly
 from flightsmc.flight.jsbsim_export import export_system, system_xml
 from flightsmc.flight.jsbsim_runner import fly_jsbsim_xml, xml_session
@@ -32,9 +31,7 @@ from flightsmc.scenario import design_for, run_scenario
 from flightsmc.smcdesign import SMCDesign, load_design
 
 pytestmark = pytest.mark.jsbsim
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scenarios"))
-
-import f16_longitudinal  # noqa: E402
+f16_longitudinal = load_scenario("f16_longitudinal")
 
 # The scenario's design until 9d5b3b9 (static), which the tests up to the observer ones are about; the scenario
 # itself now flies an observer design with integral action (MAIN, the main job, flown at the end).
@@ -73,9 +70,8 @@ def config():
 
 
 def _cli(argv):
-    parser = argparse.ArgumentParser(prog="flightsmc")
-    jsbsim_export.register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
+    """The command's own function (its errors raise here, as main() would print them)."""
+    args = build_parser().parse_args(argv)
     return args.func(args)
 
 

@@ -60,3 +60,17 @@ def test_no_private_name_crosses_a_module():
                     crossing.append(f"{path.relative_to(ROOT)}: from {'.' * node.level}{node.module or ''} "
                                     f"import {', '.join(private)}")
     assert not crossing, "\n".join(crossing)
+
+
+def test_no_test_edits_the_import_path():
+    """Tests load scenarios through ``flightsmc.catalogue`` (as a user's installed package does), never by
+    putting a folder on ``sys.path``."""
+    import ast
+
+    edits = []
+    for path in sorted((ROOT / "tests").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if (isinstance(node, ast.Attribute) and node.attr == "path" and isinstance(node.value, ast.Name)
+                    and node.value.id == "sys"):
+                edits.append(f"{path.relative_to(ROOT)}:{node.lineno}")
+    assert not edits, "sys.path used in " + ", ".join(edits)
