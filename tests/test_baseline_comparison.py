@@ -40,6 +40,7 @@ def _fly(d, tp, *, seed, duration=30.0, **extra):
     return fly(d, tp, cfg)
 
 
+@pytest.mark.slow
 def test_main_job_tracks_like_the_lqg_inside_every_limit(pair):
     # Acceptance: no input position-limited on more than 5 % of the steps or rate-limited on more than 10 %; SMC
     # V RMS <= 1.1 x and theta RMS <= 1.2 x the LQG's, averaged over the points (mean of the per-point ratios).
@@ -56,6 +57,7 @@ def test_main_job_tracks_like_the_lqg_inside_every_limit(pair):
     assert np.mean(ratios["theta"]) <= 1.2, ratios
 
 
+@pytest.mark.slow
 def test_integral_action_removes_the_cg_shift_error(pair):
     # Calm air, CG +3 in, 60 s: the mean error over the last 10 s. theta within 0.2 mrad (the issue's bound); V within
     # 0.1 ft/s (the issue asks 0.05: 0.064 is reached at M0.50, see the issue note). The LQG keeps a theta offset.

@@ -235,6 +235,7 @@ def _metrics_by_run(out: Path) -> dict[int, tuple]:
     return {i: (r["status"], r["seed"], r.get("stable"), r.get("metrics")) for i, r in rows.items()}
 
 
+@pytest.mark.slow
 @pytest.mark.jsbsim
 def test_results_independent_of_workers_and_resume(tmp_path, pinned_design):
     c = cp.load_campaign(_write(tmp_path, _SMALL.format(design=pinned_design)))
@@ -283,6 +284,7 @@ def test_directory_of_another_campaign_is_refused(tmp_path, pinned_design):
         cp.run_campaign(other, tmp_path / "out", workers=1, quiet=True)
 
 
+@pytest.mark.slow
 @pytest.mark.jsbsim
 def test_failing_runs_become_failed_rows(tmp_path):
     c = cp.load_campaign(SCENARIOS / "f16_fail_campaign.toml")
@@ -307,6 +309,7 @@ def test_failing_runs_become_failed_rows(tmp_path):
     assert cp.execute_run(task)["metrics"] == rows[3]["metrics"]
 
 
+@pytest.mark.slow
 @pytest.mark.jsbsim
 def test_unknown_property_in_campaign_is_refused_before_running(tmp_path):
     text = (SCENARIOS / "f16_fail_campaign.toml").read_text().replace(
@@ -391,6 +394,7 @@ sensor_noise = { q = 0.001, theta = 0.0005 }
 """
 
 
+@pytest.mark.slow
 @pytest.mark.jsbsim
 def test_controllers_at_a_point_follow_one_reference(tmp_path):
     """Fairness: every controller flown at a point follows the ideal model of that point's own

@@ -265,6 +265,7 @@ tracking_scale = { theta = 0.05, V = 10.0 }
 """
 
 
+@pytest.mark.slow
 @pytest.mark.jsbsim
 def test_a_campaign_flies_a_sliding_mode_design_against_the_lqg(tmp_path):
     from flightsmc.cli import main

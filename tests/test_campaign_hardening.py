@@ -147,6 +147,7 @@ def _assert_same_results(a: dict[int, dict], b: dict[int, dict]) -> None:
 
 # -- defect 2: one campaign per folder ---------------------------------------------------------
 
+@pytest.mark.slow
 def test_a_second_run_into_the_same_folder_is_refused_at_once(tmp_path, capsys):
     path = _campaign_file(tmp_path, runs=6)
     out = tmp_path / "out"
@@ -177,6 +178,7 @@ def test_a_second_run_into_the_same_folder_is_refused_at_once(tmp_path, capsys):
 
 # -- defect 3: infrastructure faults are not flight failures -----------------------------------
 
+@pytest.mark.slow
 def test_killed_scheduler_leaves_no_failed_rows_and_a_resume_completes(tmp_path, cluster):
     path = _campaign_file(tmp_path, runs=40, duration=10.0)
     out, reference = tmp_path / "out", tmp_path / "reference"
@@ -207,6 +209,7 @@ def test_killed_scheduler_leaves_no_failed_rows_and_a_resume_completes(tmp_path,
     assert len(_lines(out / cp.RESULTS)) == 40
 
 
+@pytest.mark.slow
 def test_failed_rows_exit_1_and_stay_rows(tmp_path, capsys):
     """Flight failures are rows (exit 1, the campaign finished); the submission window is bounded."""
     n = 24
@@ -238,6 +241,7 @@ def test_a_run_over_its_time_limit_is_a_row_saying_so(tmp_path):
 
 # -- defect 8: a refused campaign leaves nothing -----------------------------------------------
 
+@pytest.mark.slow
 def test_a_campaign_refused_in_preparation_leaves_nothing_and_the_fixed_file_runs(tmp_path, capsys):
     bad = _campaign_file(tmp_path, runs=2, extra='offset = { "aero/no-such-thing" = 1.0 }\n', file="bad.toml")
     out = tmp_path / "out"
@@ -262,6 +266,7 @@ def test_a_campaign_refused_in_preparation_leaves_nothing_and_the_fixed_file_run
 
 # -- defect 10: recordings travel with the results ---------------------------------------------
 
+@pytest.mark.slow
 def test_recordings_come_home_from_workers_in_other_folders(tmp_path, cluster):
     from rerun.chunk import RrdReader
 
@@ -282,6 +287,7 @@ def test_recordings_come_home_from_workers_in_other_folders(tmp_path, cluster):
     assert {"/outputs/theta/measured", "/switching/norm"} <= paths
 
 
+@pytest.mark.slow
 def test_recordings_through_an_fsspec_url(tmp_path):
     path = _campaign_file(tmp_path, runs=2)
     c = cp.load_campaign(path)

@@ -44,6 +44,7 @@ def f16_runs(tmp_path_factory):
 
 @pytest.mark.parametrize("module", [f16_longitudinal, f16_lateral, b737_lateral, c172x_lateral],
                          ids=lambda m: m.__name__)
+@pytest.mark.slow
 def test_scenario_short_run_is_stable_and_tracks(module, tmp_path):
     spec = module.SPEC
     summary = run_scenario(spec, out=tmp_path, duration_s=20.0, seed=1, quiet=True)
@@ -63,6 +64,7 @@ def test_scenario_short_run_is_stable_and_tracks(module, tmp_path):
         assert metrics["stable"] and metrics["controller_hz"] == pytest.approx(spec.controller_hz, rel=0.3)
 
 
+@pytest.mark.slow
 def test_recording_matches_metrics(f16_runs):
     """The series read back from the .rrd reproduce the metrics JSON (tracking RMS, ||s|| <= delta).
 
@@ -92,6 +94,7 @@ def test_recording_matches_metrics(f16_runs):
     assert {"/world/aircraft", "/world/trajectory", "/events", "/flight/alpha_deg"} <= entity_paths(row["rrd"])
 
 
+@pytest.mark.slow
 def test_recording_is_named_and_says_what_was_flown(f16_runs):
     """Name and properties that tell several recordings apart (fly_points passes them)."""
     _, summary = f16_runs
@@ -142,6 +145,7 @@ def test_flight_recording_units_against_the_run(f16_design, tmp_path):
     assert read_properties(path)["run"] == {"aircraft": "f16", "flight_point": run.flight_point}
 
 
+@pytest.mark.slow
 def test_same_seed_gives_the_same_recording(f16_runs, tmp_path):
     out, summary = f16_runs
     spec = replace(f16_longitudinal.SPEC, flight_points=f16_longitudinal.SPEC.flight_points[:1])

@@ -83,6 +83,7 @@ def _loop(design, T=1 / 60):
     return DiscreteLoop(H_x=L.A_c, H_y=L.B_c, C_u=L.C_c, D_u=L.D_c, T=T)
 
 
+@pytest.mark.slow
 @pytest.mark.jsbsim
 def test_flight_tuning_improves_its_cost_and_gives_a_stable_compensator(thesis_designs):
     _, designs = thesis_designs
@@ -145,6 +146,7 @@ def test_thesis_channels_fly_in_light_turbulence(thesis_designs, channel):
                 assert m["flight_peaks"]["phi_deg"] < 30.0, where
 
 
+@pytest.mark.slow
 @pytest.mark.jsbsim
 def test_observer_designs_survive_effectiveness_and_mode_perturbations_in_the_sampled_loop(thesis_designs):
     # Issue 12: 20 seeded per-actuator effectiveness draws in [0.8, 1.2] and 20 draws of +-10 % on each open-loop
@@ -170,6 +172,7 @@ def test_observer_designs_survive_effectiveness_and_mode_perturbations_in_the_sa
             assert np.max(np.abs(np.linalg.eigvals(M))) < 1, (channel, f)
 
 
+@pytest.mark.slow
 @pytest.mark.jsbsim
 @pytest.mark.parametrize("method", ["static", "compensator", "observer", "model_following", "lqg", "lqi"])
 def test_every_method_holds_trim_in_calm_air(method):

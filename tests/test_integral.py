@@ -86,6 +86,7 @@ def _disturbances(triple):
             "output equation": {"output_disturbance": 0.01 * rng.normal(size=triple.p)}}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("label, make, method, options, outputs", CASES, ids=[c[0] for c in CASES])
 def test_constant_disturbances_leave_no_steady_state_error_on_the_integrated_outputs(label, make, method, options,
                                                                                       outputs):

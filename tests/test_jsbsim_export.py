@@ -236,6 +236,7 @@ def _assert_same_flight(a, b, *, tol=1e-6):
     assert b.metrics["saturation_fraction"] == pytest.approx(a.metrics["saturation_fraction"])
 
 
+@pytest.mark.slow
 def test_observer_design_flown_in_jsbsim_matches_python(trim_point):
     """The f16 ``longitudinal`` channel (q, V) with methods.design(triple, "observer") at M0.30/5000 ft, flown
     30 s in light turbulence with issue 12's commands."""
@@ -248,6 +249,7 @@ def test_observer_design_flown_in_jsbsim_matches_python(trim_point):
     _assert_same_flight(python, fly_jsbsim_xml(design, trim_point, cfg))
 
 
+@pytest.mark.slow
 def test_main_job_flown_in_jsbsim_matches_python(trim_point, main_job):
     """Observer + integral action with anti-windup, light turbulence and the scenario's commands, 30 s; the
     ideal model written by the host and inside JSBSim; and with the complementary airspeed filter."""
@@ -276,6 +278,7 @@ def test_integral_action_on_the_static_design_flown_in_jsbsim_matches_python(f16
     _assert_same_flight(python, fly_jsbsim_xml(design, tp, cfg))
 
 
+@pytest.mark.slow
 def test_without_anti_windup_both_runners_agree(trim_point, main_job):
     cfg = FlightConfig(duration_s=10.0, controller_hz=MAIN.controller_hz, commands=MAIN.commands,
                        tracked=MAIN.tracked, turbulence=MAIN.turbulence, anti_windup=False)

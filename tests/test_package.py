@@ -41,6 +41,7 @@ def installed(tmp_path_factory):
     return python, work, env
 
 
+@pytest.mark.slow
 def test_the_wheel_runs_the_whole_chain_from_an_empty_folder(installed):
     python, work, env = installed
     fs = [str(python), "-m", "flightsmc.cli"]
@@ -61,6 +62,7 @@ def test_the_wheel_runs_the_whole_chain_from_an_empty_folder(installed):
     assert sorted(p.name for p in work.iterdir()) == ["d.json", "fly", "sc", "t.json"]  # nothing else written
 
 
+@pytest.mark.slow
 def test_the_readme_python_example_runs(installed):
     # The README's ten-line example (the same as flightsmc/__init__.py's docstring), run as a user would.
     python, work, env = installed

@@ -194,6 +194,7 @@ def test_f16_static_longitudinal_att_flies_at_60_hz(f16):
     assert d.info["sampled"]["spectral_radius"] == pytest.approx(radius_by_hand(d, 60.0), rel=1e-9)
 
 
+@pytest.mark.slow
 @pytest.mark.jsbsim
 @pytest.mark.parametrize("channel", ["longitudinal", "lateral"])
 def test_f16_observer_flies_at_60_hz(f16, channel):
@@ -206,6 +207,7 @@ def test_f16_observer_flies_at_60_hz(f16, channel):
     assert d.info["sampled"]["spectral_radius"] == pytest.approx(radius_by_hand(d, 60.0), rel=1e-9)
 
 
+@pytest.mark.slow
 @pytest.mark.jsbsim
 @pytest.mark.parametrize("channel", ["longitudinal", "lateral"])
 def test_f16_observer_loop_is_the_independent_one_whether_or_not_it_flies(f16, channel):

@@ -141,6 +141,7 @@ def test_period_program_of_a_linear_law_is_heun():
     assert f([y], [x]) == ([x], [x + 0.05 * (k1 + k2)])
 
 
+@pytest.mark.slow
 @pytest.mark.jsbsim
 def test_python_runner_flies_the_same_flight_on_either_path(monkeypatch):
     """The observer design of the f16 ``longitudinal`` channel flown 30 s in light turbulence by the Python runner,

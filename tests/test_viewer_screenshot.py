@@ -25,6 +25,7 @@ def _count(rgb: np.ndarray, condition) -> int:
     return int(np.count_nonzero(condition(r, g, b)))
 
 
+@pytest.mark.slow
 def test_main_job_recording_is_not_blank_in_the_real_viewer(tmp_path):
     from PIL import Image
 
