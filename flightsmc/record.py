@@ -30,6 +30,10 @@ key metrics, in the recorded units) and ``layout`` (what :func:`layout_blueprint
 Series are buffered in numpy and sent with ``send_columns`` (one call per series) at the end;
 fixed data (styles, the trajectory, the body) are logged once as static. The file is written
 beside its final name and renamed when complete.
+
+The module is a little over 600 lines on purpose: the entity paths written here and the views of the
+blueprint that show them are one schema, and keeping them in one file keeps a renamed path from
+leaving an empty view behind.
 """
 
 from __future__ import annotations

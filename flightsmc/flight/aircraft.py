@@ -69,6 +69,9 @@ Schema (``*`` marks required keys)::
     [flight_points]
     default*        list of flight-point strings (see :mod:`flightsmc.flight.flightpoint`)
     envelope        a default grid string
+
+Over 600 lines for a reason: about a quarter of it is this schema, written once here beside the
+parser that enforces it, so that the two cannot drift apart.
 """
 
 from __future__ import annotations
