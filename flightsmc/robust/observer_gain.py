@@ -47,7 +47,6 @@ def _gain_scale(A: np.ndarray, B: np.ndarray, region: PoleRegion) -> float:
     return (float(np.linalg.norm(A, 2)) + 2.0 * abs(region.re_max)) / max(float(np.linalg.norm(B, 2)), 1e-300)
 
 
-
 def refined_state_feedback(
     A: np.ndarray, B: np.ndarray, region: PoleRegion, *, seed: int, time_budget_s: float,
     extra: Any = None, label: str = "K",
@@ -56,8 +55,8 @@ def refined_state_feedback(
 
     Candidates: :func:`~flightsmc.robust.placement.place_state_feedback` (Theorem 4.1 / eigenvector
     conditioning, eq. C.9–C.13) with its own small gain weight and with a weight that makes the
-    gain count at its natural scale s0 (:func:`_gain_scale`); a minimal-gain Tits–Yang placement
-    moving only the poles outside the region; each then refined by least squares (App. C.1) on
+    gain count at its natural scale s0 (:func:`_gain_scale`); the one of least J and the open loop
+    (K = 0, for the least gain that does the job) are then refined by least squares (App. C.1) on
 
         J(K) = Σ_i (κ_i(A - BK) - 1)² + (‖K‖_F / s0)² + ‖extra(K)‖²
 
