@@ -16,7 +16,7 @@ import pytest
 from flightsmc.cli import main
 from flightsmc.errors import AircraftError, OutputError
 from flightsmc.flight.aircraft import load_aircraft
-from flightsmc.flight.jsbsim_export import aircraft_root
+from flightsmc.flight.jsbsim_root import aircraft_root
 from flightsmc.safe_io import confined, plain_name, remove_tree
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -7,7 +7,8 @@ from pathlib import Path
 
 from ..errors import DesignError, SimulationError
 from ..flight.aircraft import load_aircraft
-from ..flight.jsbsim_export import SAMPLINGS, aircraft_root, system_xml
+from ..flight.jsbsim_export import SAMPLINGS, system_xml
+from ..flight.jsbsim_root import aircraft_root
 from ..safe_io import StagedOutputs, cli_number
 from ..smcdesign import load_design
 

@@ -30,6 +30,7 @@ import jsbsim
 
 from ..errors import AircraftError
 from .aircraft import Aircraft, load_aircraft
+from .jsbsim_root import aircraft_root
 
 if TYPE_CHECKING:  # pragma: no cover
     from .trim import TrimPoint
@@ -403,8 +404,6 @@ def new_session(aircraft: str | Aircraft, *, fcs: str | None = None, dt_s: float
     scratch = tempfile.TemporaryDirectory(prefix="flightsmc-jsbsim-")
     root = None
     if systems:
-        from .jsbsim_export import aircraft_root
-
         aircraft_root(ac.model, dict(systems), scratch.name)
         root = scratch.name
     err = ""

@@ -49,9 +49,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import re
-import shutil
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -60,7 +58,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import AircraftError, DesignError
+from ..errors import DesignError
 from ..methods import method
 from ..safe_io import controller_frames
 from ..smc.laws import StaticSMCLaw
@@ -87,7 +85,6 @@ __all__ = [
     "ExportedSystem",
     "system_xml",
     "export_system",
-    "aircraft_root",
 ]
 
 #: Property prefixes JSBSim's propagator owns: at the FCS of a frame they already hold this
@@ -611,71 +608,3 @@ def export_system(design: SMCDesign, path: str | Path, aircraft: str | Aircraft,
     system = system_xml(design, aircraft, channel, **options)
     system.write(path)
     return system
-
-
-def aircraft_root(model: str, systems: Mapping[str, str], dest: str | Path, *,
-                  source_root: str | Path | None = None) -> Path:
-    """A JSBSim root directory in ``dest`` holding a copy of ``model`` that loads ``systems``.
-
-    The model's directory is copied from ``source_root`` (default: the installed JSBSim's data),
-    each system is written to ``aircraft/<model>/Systems/<name>.xml`` and referenced by a
-    ``<system file="<name>"/>`` added to the copied aircraft XML; ``engine/`` and ``systems/``
-    are linked (copied where links are not possible). The installed files are not touched, and
-    nothing outside ``dest`` is written or deleted: ``model`` and the system names must be plain
-    names (:func:`~flightsmc.safe_io.plain_name`) and every path is checked to resolve inside
-    ``dest`` (or, for the model read, inside the installed ``aircraft/`` tree).
-
-    Raises
-    ------
-    AircraftError
-        On a ``model`` or system name that is not a plain name, or no such model.
-    OutputError
-        If ``dest`` cannot be created, or a path in it leads outside it.
-
-    Returns
-    -------
-    Path
-        The root directory, for ``jsbsim.FGFDMExec(root_dir)``.
-    """
-    import jsbsim
-
-    from ..safe_io import atomic_write, check_output_dir, confined, plain_name, remove_tree
-
-    plain_name(model, "JSBSim model", AircraftError)
-    for name in systems:
-        plain_name(name, "system name", AircraftError)
-    src = Path(source_root or jsbsim.get_default_root_dir())
-    # The model is read from the installed tree only: a link leading out of it is refused too.
-    model_src = confined(src / "aircraft", model, what="JSBSim model", error=AircraftError)
-    xml_src = model_src / f"{model}.xml"
-    if not xml_src.is_file():
-        raise AircraftError(f"no JSBSim model {model!r} in {src / 'aircraft'}")
-    text = xml_src.read_text()
-    end = text.rfind("</fdm_config>")
-    if end < 0:
-        raise AircraftError(f"{xml_src}: no </fdm_config> to add the system to")
-    dest = check_output_dir(dest, "JSBSim root")
-    # Everything written or deleted lies inside dest (confined() refuses what resolves outside).
-    model_dst = confined(dest, "aircraft", model, what="model copy")
-    if model_dst.exists() or model_dst.is_symlink():
-        remove_tree(model_dst, dest, what="the previous model copy")
-    shutil.copytree(model_src, model_dst)
-    for sub in ("engine", "systems"):
-        target = confined(dest, sub)
-        if (src / sub).is_dir() and not target.exists() and not target.is_symlink():
-            try:
-                os.symlink(src / sub, target, target_is_directory=True)
-            except OSError:
-                shutil.copytree(src / sub, target)
-    (model_dst / "Systems").mkdir(exist_ok=True)
-    refs = ""
-    for name, xml in systems.items():
-        atomic_write(model_dst / "Systems" / f"{name}.xml", xml, "system XML")
-        refs += f' <system file="{name}"/>\n'
-    atomic_write(model_dst / f"{model}.xml", text[:end] + refs + text[end:], "model XML")
-    return dest
-
-
-# --------------------------------------------------------------------------------------------
-# CLI
-# --------------------------------------------------------------------------------------------

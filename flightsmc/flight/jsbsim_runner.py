@@ -2,7 +2,7 @@
 
 :func:`fly_jsbsim_xml` exports the design (:func:`~flightsmc.flight.jsbsim_export.system_xml`)
 about the trim it is flown from, loads it into a copy of the aircraft definition in a temporary
-JSBSim root (:func:`~flightsmc.flight.jsbsim_export.aircraft_root`; the installed files are not
+JSBSim root (:func:`~flightsmc.flight.jsbsim_root.aircraft_root`; the installed files are not
 touched), switches it in and runs JSBSim. The law, the ideal model and the limits all run inside
 JSBSim; Python only writes the pilot's reference when it changes (piecewise-constant commands) and
 samples the signals for the record once per controller period. The result is a
