@@ -133,21 +133,35 @@ class StaticSMCLaw:
     def p(self) -> int:
         return self.F.shape[1]
 
+    @property
+    def rho_coefficients(self) -> tuple[float, float, float, float]:
+        """(k K_g, K_f ‖FC‖, K_a ‖FC‖, 1 - k K_g): ρ = (k K_g ‖G_l y‖ + K_f ‖FC‖ ‖y‖ + K_a ‖FC‖) / (1 - k K_g)
+        of eq. 4.80, the one place its constants are formed (the numpy and straight-line forms both use them)."""
+        kKg = self.k * self.K_g
+        return kKg, self.K_f * self.FC_norm, self.K_a * self.FC_norm, 1.0 - kKg
+
+    def _rho(self, g_norm: float, y_norm: float) -> float:
+        kKg, KfFC, KaFC, den = self.rho_coefficients
+        return (kKg * g_norm + KfFC * y_norm + KaFC) / den
+
     def rho(self, y: np.ndarray) -> float:
         """ρ(t, u, y) of eq. 4.80."""
-        num = (self.k * self.K_g * np.linalg.norm(self.G_l @ y)
-               + self.K_f * self.FC_norm * np.linalg.norm(y) + self.K_a * self.FC_norm)
-        return float(num / (1.0 - self.k * self.K_g))
+        return float(self._rho(np.linalg.norm(self.G_l @ y), np.linalg.norm(y)))
 
     def s(self, y: np.ndarray, xc: np.ndarray | None = None) -> np.ndarray:
         """Switching function s = F y."""
         return self.F @ y
 
     def u(self, y: np.ndarray, xc: np.ndarray | None = None) -> np.ndarray:
-        """Control u = -(FCB)⁻¹ [G_l y + ρ(y) s/(||s||+δ)]."""
-        s = self.F @ y
-        nu = self.rho(y) * boundary_layer_unit(s, self.delta)
-        return -self.FCB_inv @ (self.G_l @ y + nu)
+        """Control u = -(FCB)⁻¹ [G_l y + ρ(y) s/(||s||+δ)], ν = ρ times the unit vector of eq. 2.33.
+
+        :meth:`u_and_s` is the same law with ν rounded as (ρ/(‖s‖+δ)) s, as :meth:`stage` does; the two
+        orders differ in the last bit, and the continuous simulations (:func:`~flightsmc.linear_sim.simulate_linear`)
+        have always used this one, so both stay.
+        """
+        g = self.G_l @ y
+        nu = self._rho(np.linalg.norm(g), np.linalg.norm(y)) * boundary_layer_unit(self.F @ y, self.delta)
+        return -self.FCB_inv @ (g + nu)
 
     def xc_dot(self, y: np.ndarray, xc: np.ndarray | None = None) -> np.ndarray:
         """A static law has no state."""
@@ -161,10 +175,10 @@ class StaticSMCLaw:
         """
         s = prog.affine(f"{tag}s", [(self.F, y)])
         g = prog.affine(f"{tag}g", [(self.G_l, y)])
-        kKg, KfFC, KaFC = self.k * self.K_g, self.K_f * self.FC_norm, self.K_a * self.FC_norm
+        kKg, KfFC, KaFC, den = self.rho_coefficients
         num = prog.lin([(kKg, prog.norm(f"{tag}ng", g) if kKg else 0.0),
                         (KfFC, prog.norm(f"{tag}ny", y) if KfFC else 0.0)], KaFC)
-        rho = prog.let(f"{tag}rho", prog.quot(num, 1.0 - kKg))
+        rho = prog.let(f"{tag}rho", prog.quot(num, den))
         c = prog.let(f"{tag}c", prog.quot(rho, prog.lin([(1.0, prog.norm(f"{tag}ns", s))], float(self.delta))))
         w = [prog.let(f"{tag}w{i}", prog.lin([(1.0, gi), (1.0, Prod((c, si)))]))
              for i, (gi, si) in enumerate(zip(g, s, strict=True))]
@@ -184,13 +198,12 @@ class StaticSMCLaw:
         return python_function(prog, [ys], [u, s])
 
     def u_and_s(self, y: np.ndarray, xc: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """(u, s) in one pass: the same law as :meth:`u`, with the small-vector work fused for
-        the sampled loop (one matrix product for s and G_l y, norms as square roots of dots)."""
-        sg = self._FG @ y
-        m = self.F.shape[0]
-        s, g = sg[:m], sg[m:]
-        rho = (self.k * self.K_g * math.sqrt(g @ g) + self.K_f * self.FC_norm * math.sqrt(y @ y)
-               + self.K_a * self.FC_norm) / (1.0 - self.k * self.K_g)
+        """(u, s) in one pass: the law of :meth:`u` with the small-vector work fused for the sampled
+        loop (one matrix product for s and G_l y, norms as square roots of dots), ν = (ρ/(‖s‖+δ)) s in the
+        order of :meth:`stage`."""
+        s_and_g = self._FG @ y
+        s, g = s_and_g[:self.m], s_and_g[self.m:]
+        rho = self._rho(math.sqrt(g @ g), math.sqrt(y @ y))
         u = -self.FCB_inv @ (g + (rho / (math.sqrt(s @ s) + self.delta)) * s)
         return u, s
 
