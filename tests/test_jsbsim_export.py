@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from flightsmc.cli import export as export_cli
 from flightsmc.errors import DesignError, SimulationError
-from flightsmc.flight import jsbsim_export
 from flightsmc.flight.closed_loop import Command, FlightConfig, Turbulence, fly
 from flightsmc.flight.jsbsim_export import export_system, system_xml
 from flightsmc.flight.jsbsim_runner import fly_jsbsim_xml, xml_session
@@ -74,7 +74,7 @@ def config():
 
 def _cli(argv):
     parser = argparse.ArgumentParser(prog="flightsmc")
-    jsbsim_export.register(parser.add_subparsers(dest="command", required=True))
+    export_cli.register(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(argv)
     return args.func(args)
 

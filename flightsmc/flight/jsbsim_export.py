@@ -557,7 +557,8 @@ def _complementary_components(triple: Any, ac: Aircraft, P: str, spec: Mapping[s
 
     Returns {output: the property of its estimate}, which the law reads instead of the air data.
     """
-    from .closed_loop import FLIGHT_PROPERTIES, ComplementaryAirspeed
+    from .bookkeeping import FLIGHT_PROPERTIES
+    from .closed_loop import ComplementaryAirspeed
 
     found = {}
     for name, crossover in spec.items():

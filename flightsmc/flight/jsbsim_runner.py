@@ -23,21 +23,17 @@ from ..errors import SimulationError
 from ..ideal_model import IdealModel
 from ..smcdesign import SMCDesign
 from .aircraft import Aircraft, load_aircraft
+from .bookkeeping import FLIGHT_PROPERTIES, RECORDED_FLIGHT_DATA, FlightRun, RunBook
 from .closed_loop import (
-    FLIGHT_PROPERTIES,
-    RECORDED_FLIGHT_DATA,
-    FlightConfig,
-    FlightRun,
     apply_flight_settings,
-    assemble_run,
     check_signal_maps,
     divergence_reason,
     prepare_flight,
     switch_gust_on,
 )
+from .config import FlightConfig
 from .fdm import Session, trimmed_session
 from .jsbsim_export import ExportedSystem, system_xml
-from .limits import LimitLog, classify_limits
 from .trim import TrimPoint
 
 __all__ = ["channel_of", "xml_session", "fly_jsbsim_xml"]
@@ -72,30 +68,26 @@ def xml_session(trim_point: TrimPoint, system: ExportedSystem, *, aircraft: str 
     return trimmed_session(trim_point, aircraft=aircraft, systems={system.name: system.xml})
 
 
-def _compile(getters: list, setters: list, run: Any, frames: int) -> tuple[Any, Any, Any, Any]:
-    """Straight-line ``sample() -> tuple``, ``period(values, n_frames) -> tuple`` (writes
-    ``values`` to ``setters``, runs the frames, reads ``getters``) and ``quiet(values)`` (writes and
-    runs the frames of an unrecorded period, reading nothing) and ``run_only()`` (the frames alone),
-    without per-call list building."""
+def _compile(getters: list, setters: list, run: Any, frames: int) -> tuple[Any, Any, Any]:
+    """Straight-line ``sample() -> tuple`` (reads ``getters[0]``), ``period(values, n_frames) -> tuple``
+    (writes ``values`` to ``setters``, runs the frames, reads ``getters[1]``) and ``frames_only() -> tuple``
+    (the frames of a period whose written values did not change, then ``getters[1]``), without per-call
+    list building."""
     ns: dict[str, Any] = {"run": run}
     ns.update({f"g{i}": g for i, g in enumerate(getters[0])})
     ns.update({f"h{i}": g for i, g in enumerate(getters[1])})
     ns.update({f"w{i}": w for i, w in enumerate(setters)})
+    read_after = "    return (" + "".join(f"h{i}(), " for i in range(len(getters[1]))) + ")"
     src = ["def sample():", "    return (" + "".join(f"g{i}(), " for i in range(len(getters[0]))) + ")",
            "def period(values, n_frames):"]
     if setters:
         src.append("    " + ", ".join(f"v{i}" for i in range(len(setters))) + ", = values")
         src += [f"    w{i}(v{i})" for i in range(len(setters))]
     src += ["    if n_frames == 1:", "        run()", "    else:"] + ["        run()"] * frames
-    src.append("    return (" + "".join(f"h{i}(), " for i in range(len(getters[1]))) + ")")
-    src.append("def quiet(values):")
-    if setters:
-        src.append("    " + ", ".join(f"v{i}" for i in range(len(setters))) + ", = values")
-        src += [f"    w{i}(v{i})" for i in range(len(setters))]
-    src += ["    run()"] * frames
-    src += ["def run_only():"] + ["    run()"] * frames
+    src.append(read_after)
+    src += ["def frames_only():"] + ["    run()"] * frames + [read_after]
     exec("\n".join(src), ns)  # noqa: S102 - source built above from fixed names only
-    return ns["sample"], ns["period"], ns["quiet"], ns["run_only"]
+    return ns["sample"], ns["period"], ns["frames_only"]
 
 
 def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = None, *,
@@ -166,8 +158,9 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
     for prop, value in zip(system.props["base"] + system.props["target"], np.concatenate([u0, y0]), strict=True):
         s.set(prop, value)
 
-    # What is read each period: outputs and flight data (before the frames), the law's s, u_e and
-    # command (after the law ran in the first frame). Shared properties are read once.
+    # What is read: the outputs and flight data of a recorded period (before its frames), and each
+    # period the law's s, u_e and command (after the law ran in the first frame), for the limits and the
+    # boundary layer of every step flown. Shared properties are read once.
     out_props = [ac.outputs[n].property for n in triple.outputs]
     recorded = [FLIGHT_PROPERTIES[k] for k in RECORDED_FLIGHT_DATA]
     before = list(dict.fromkeys(out_props + recorded + [FLIGHT_PROPERTIES["agl_ft"]]))
@@ -180,80 +173,74 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
         after = after + system.props["base"]
     if reference == "host" and model is not None:
         written = system.props["target"] + system.props["base"]
-        W = np.hstack([y0 + Y_m, u0 + U_ff]).tolist()
+        written_rows = np.hstack([y0 + Y_m, u0 + U_ff]).tolist()
     elif model is not None:
         written = system.props["ref"]
-        W = R.tolist()
+        written_rows = R.tolist()
     else:
-        written, W = [], [[]] * (n_steps + 1)
-    sample, period, quiet, run_only = _compile([[s.node(p).get_double_value for p in before],
-                               [s.node(p).get_double_value for p in after]],
-                              [s.node(p).set_double_value for p in written], s.fdm.run, frames)
-    a_lo, a_hi = cfg.alpha_limits_deg
+        written, written_rows = [], [[]] * (n_steps + 1)
+    sample, period, frames_only = _compile([[s.node(p).get_double_value for p in before],
+                                            [s.node(p).get_double_value for p in after]],
+                                           [s.node(p).set_double_value for p in written], s.fdm.run, frames)
+    alpha_lo, alpha_hi = cfg.alpha_limits_deg
     nz_lo, nz_hi = cfg.nz_limits
     gust_at = math.inf if cfg.gust is None else cfg.gust.start_s
-    events: list[tuple[float, str, str]] = [(0.0, "INFO", f"start at {trim_point.flight_point.label}")]
-    end_reason = "completed"
-    rec_b: list[tuple] = []
-    rec_a: list[tuple] = []
     every = max(1, cfg.sample_every)
-    ks: list[int] = []
-    last_w: list[float] | None = None
+    book = RunBook(triple, trim_point.flight_point.label, u0=u0, lo=lo, hi=hi, rate=rate, T=T, Y_m=Y_m,
+                   tracked=tracked, delta=float(getattr(design.law(), "delta", design.gains.get("delta", 0.0))),
+                   every=every)
+    measured_rows: list[tuple] = []  # the `before` values of each recorded step
+    law_rows: list[tuple] = []  # the `after` values of each step flown
+    recorded_steps: list[int] = []
+    last_written: list[float] | None = None
     s.set(system.enable, 1.0)
     t0, c0 = time.perf_counter(), time.process_time()
     for k in range(n_steps + 1):
-        if k % every and k != n_steps:
+        n_frames = 1 if k == n_steps else frames  # the law runs in the first frame; the last step needs no more
+        if k % every:
             # An unrecorded period: the law runs inside JSBSim; Python writes the reference only
-            # when it changed, reads nothing and runs the frames.
-            if written and W[k] != last_w:
-                last_w = W[k]
-                quiet(last_w)
+            # when it changed, and reads the law's outputs after the frames.
+            if written and written_rows[k] != last_written:
+                last_written = written_rows[k]
+                law_rows.append(period(last_written, n_frames))
+            elif n_frames == frames:
+                law_rows.append(frames_only())
             else:
-                run_only()
+                law_rows.append(period(last_written or [], 1))
             continue
-        v = sample()
-        alpha, nz, agl = v[i_alpha], v[i_nz], v[i_agl]
-        nan = any(v[i] != v[i] for i in i_out)
-        if nan or not a_lo <= alpha <= a_hi or not nz_lo <= nz <= nz_hi or agl < cfg.min_agl_ft:
-            end_reason = divergence_reason(cfg, nan=nan, alpha=alpha, nz=nz, agl=agl)
+        measured = sample()
+        alpha, nz, agl = measured[i_alpha], measured[i_nz], measured[i_agl]
+        nan = any(measured[i] != measured[i] for i in i_out)
+        if nan or not alpha_lo <= alpha <= alpha_hi or not nz_lo <= nz <= nz_hi or agl < cfg.min_agl_ft:
+            book.end_reason = divergence_reason(cfg, nan=nan, alpha=alpha, nz=nz, agl=agl)
             break
         if k * T >= gust_at:
             gust_at = math.inf
-            events.append(switch_gust_on(s, cfg.gust, k * T))
-        # The law runs in the first frame of each period; the last period needs only that frame.
-        last_w = W[k]
-        rec_a.append(period(last_w, 1 if k == n_steps else frames))
-        rec_b.append(v)
-        ks.append(k)
+            book.events.append(switch_gust_on(s, cfg.gust, k * T))
+        last_written = written_rows[k]
+        law_rows.append(period(last_written, n_frames))
+        measured_rows.append(measured)
+        recorded_steps.append(k)
     loop_wall, loop_cpu = time.perf_counter() - t0, time.process_time() - c0
     s.set(system.enable, 0.0)
 
-    n_all = len(rec_b)
-    B = np.array(rec_b).reshape(n_all, len(before))
-    out_scale = np.array([ac.outputs[n].scale for n in triple.outputs])
-    DY = out_scale * B[:, i_out] - y0
-    A = np.array(rec_a).reshape(n_all, len(after))
-    S, UE, CMD = A[:, :m], A[:, m:2 * m], A[:, 2 * m:3 * m]
-    DEM = (A[:, 3 * m:] if reference == "xml" else u0 + U_ff[ks]) - UE
-    times = np.array(ks, dtype=float) * T
-    # Limits and the boundary-layer event, as the Python runner reports them (over the recorded steps).
-    position, rate_limited = classify_limits(DEM, CMD, lo, hi)
-    limits = LimitLog(t=times, position=position, rate=rate_limited, demand=DEM - u0, inputs=triple.inputs,
-                      lo=lo - u0, hi=hi - u0, rate_per_s=rate)
-    delta = float(getattr(design.law(), "delta", design.gains.get("delta", 0.0)))
-    inside = np.nonzero(np.linalg.norm(S, axis=1) <= delta)[0]
-    if inside.size:
-        events.append((float(times[inside[0]]), "INFO", f"||s|| entered the boundary layer (delta={delta:g})"))
-    fl = B[:, i_rec]
-    vel = fl[:, -3:]
-    pos = (np.vstack([np.zeros((1, 3)), np.cumsum(vel[:-1] * np.diff(times)[:, None], axis=0)]) if n_all
-           else np.zeros((0, 3)))
-    buf = {"t": times, "y": DY, "y_m": Y_m[ks], "u": CMD - u0, "demand": DEM - u0, "s": S, "flight": fl,
-           "pos": pos, "k": np.arange(n_all)}
-    run = assemble_run(buf, trim_point, triple, limits, delta, events, end_reason, tracked, controller_hz=1.0 / T)
+    n_flown = len(law_rows)
+    book.steps_flown = n_flown
+    law_out = np.array(law_rows).reshape(n_flown, len(after))
+    s_all, u_e_all, command_all = law_out[:, :m], law_out[:, m:2 * m], law_out[:, 2 * m:3 * m]
+    demand_all = (law_out[:, 3 * m:] if reference == "xml" else u0 + U_ff[:n_flown]) - u_e_all
+    book.limits_from(demand_all, command_all)
+    for k in range(n_flown):
+        book.check_layer(k * T, s_all[k])
+        if book.reached:
+            break
+    measured_all = np.array(measured_rows).reshape(len(measured_rows), len(before))
+    y_dev = np.array([ac.outputs[n].scale for n in triple.outputs]) * measured_all[:, i_out] - y0
+    for j, k in enumerate(recorded_steps):
+        book.sample(k * T, k, y_dev[j], command_all[k], demand_all[k], s_all[k], measured_all[j, i_rec])
+    run = book.flight_run()
     run.metrics["controller"] = "jsbsim-xml"
     run.metrics["loop_wall_s"] = loop_wall
     run.metrics["loop_cpu_s"] = loop_cpu
-    last_k = ks[-1] if ks else 0
-    run.metrics["jsbsim_frames"] = last_k * frames + (1 if end_reason == "completed" else frames)
+    run.metrics["jsbsim_frames"] = (n_flown - 1) * frames + 1 if book.end_reason == "completed" else n_flown * frames
     return run

@@ -1,0 +1,228 @@
+"""What a closed-loop flight does: pilot commands, turbulence, gusts and the :class:`FlightConfig` of a run.
+
+Read by both runners (:func:`~flightsmc.flight.closed_loop.fly` and
+:func:`~flightsmc.flight.jsbsim_runner.fly_jsbsim_xml`) and by the scenarios and campaigns that set them up;
+:mod:`flightsmc.flight.closed_loop` re-exports every name.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import SimulationError
+
+__all__ = ["TURBULENCE_PRESETS", "Command", "Turbulence", "Gust", "FlightConfig"]
+
+_TURB_TYPES = {"culp": 2, "dryden": 3, "tustin": 4}
+
+#: Named turbulence levels: (MIL-F-8785C severity index, wind at 20 ft [ft/s]).
+TURBULENCE_PRESETS = {"light": (3, 15.0), "moderate": (4, 30.0), "severe": (6, 45.0)}
+
+
+@dataclass(frozen=True)
+class Command:
+    """A pilot-style demand on one output (deviation from trim, in that output's unit).
+
+    ``kind="step"``: ``amplitude`` from ``start_s`` on. ``kind="doublet"``: +amplitude for
+    ``width_s``, then -amplitude for ``width_s``, then 0.
+    """
+
+    output: str
+    kind: str = "step"
+    amplitude: float = 0.0
+    start_s: float = 1.0
+    width_s: float = 2.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("step", "doublet"):
+            raise SimulationError(f"command kind must be 'step' or 'doublet', got {self.kind!r}")
+        if not (math.isfinite(self.amplitude) and self.width_s > 0 and self.start_s >= 0):
+            raise SimulationError(f"command on {self.output!r}: need a finite amplitude, width_s > 0, start_s >= 0")
+
+    @classmethod
+    def parse(cls, text: str) -> Command:
+        """``OUT=step:AMP[@START]`` or ``OUT=doublet:AMP[@START[/WIDTH]]`` (START default 1 s, WIDTH 2 s).
+
+        ``q=doublet:0.05@2/3`` is +0.05 for 3 s then -0.05 for 3 s from t = 2 s; ``V=step:10@15`` a
+        10-unit step at 15 s.
+
+        Raises
+        ------
+        SimulationError
+            Naming the part that does not parse.
+        """
+        form = "OUT=step:AMP[@START] or OUT=doublet:AMP[@START[/WIDTH]], e.g. q=doublet:0.05@2/3 or V=step:10@15"
+        out, eq, rest = text.partition("=")
+        kind, colon, spec = rest.partition(":")
+        if not (eq and colon and out.strip() and kind.strip()):
+            raise SimulationError(f"--command {text!r}: expected {form}")
+        amp, _, timing = spec.partition("@")
+        start, _, width = timing.partition("/")
+        if width and kind.strip() != "doublet":
+            raise SimulationError(f"--command {text!r}: only a doublet has a /WIDTH ({form})")
+        try:
+            values = [float(amp), float(start) if start else 1.0, float(width) if width else 2.0]
+        except ValueError:
+            raise SimulationError(f"--command {text!r}: amplitude, start and width must be numbers ({form})") from None
+        if not all(math.isfinite(v) for v in values):
+            raise SimulationError(f"--command {text!r}: amplitude, start and width must be finite numbers")
+        return cls(out.strip(), kind.strip(), values[0], start_s=values[1], width_s=values[2])
+
+    def value(self, t: float) -> float:
+        """The demand at time ``t`` [s]."""
+        if t < self.start_s:
+            return 0.0
+        if self.kind == "step":
+            return self.amplitude
+        if t < self.start_s + self.width_s:
+            return self.amplitude
+        if t < self.start_s + 2 * self.width_s:
+            return -self.amplitude
+        return 0.0
+
+    def values(self, t: np.ndarray) -> np.ndarray:
+        """:meth:`value` at every time of ``t`` [s] (one array operation)."""
+        t = np.asarray(t, dtype=float)
+        on = t >= self.start_s
+        if self.kind == "step":
+            return np.where(on, self.amplitude, 0.0)
+        first = on & (t < self.start_s + self.width_s)
+        second = (t >= self.start_s + self.width_s) & (t < self.start_s + 2 * self.width_s)
+        return np.where(first, self.amplitude, 0.0) - np.where(second, self.amplitude, 0.0)
+
+
+@dataclass(frozen=True)
+class Turbulence:
+    """JSBSim MIL-F-8785C style turbulence (``atmosphere/turb-type`` etc.).
+
+    ``severity`` is the probability-of-exceedance index 0–7 (3: light, 4: moderate, 6: severe);
+    ``windspeed_20ft_fps`` the wind at 20 ft; ``seed`` goes to ``atmosphere/randomseed``.
+    """
+
+    kind: str = "dryden"
+    severity: int = 3
+    windspeed_20ft_fps: float = 25.0
+    seed: int = 0
+
+    @classmethod
+    def preset(cls, name: str, *, seed: int = 0) -> Turbulence | None:
+        """``none`` (None), ``light`` (severity 3, 15 ft/s at 20 ft: the main job's), ``moderate`` (4, 30 ft/s)
+        or ``severe`` (6, 45 ft/s), Dryden.
+
+        Raises
+        ------
+        SimulationError
+            On another name.
+        """
+        if name == "none":
+            return None
+        if name not in TURBULENCE_PRESETS:
+            raise SimulationError(f"turbulence must be one of none, {', '.join(TURBULENCE_PRESETS)}; got {name!r}")
+        severity, wind = TURBULENCE_PRESETS[name]
+        return cls(kind="dryden", severity=severity, windspeed_20ft_fps=wind, seed=seed)
+
+    def properties(self) -> dict[str, float]:
+        if self.kind not in _TURB_TYPES:
+            raise SimulationError(f"turbulence kind must be one of {sorted(_TURB_TYPES)}, got {self.kind!r}")
+        if not 0 <= self.severity <= 7:
+            raise SimulationError(f"turbulence severity must be 0..7, got {self.severity}")
+        return {
+            "atmosphere/randomseed": float(self.seed),
+            "atmosphere/turb-type": float(_TURB_TYPES[self.kind]),
+            "atmosphere/turbulence/milspec/severity": float(self.severity),
+            "atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps": float(self.windspeed_20ft_fps),
+        }
+
+
+@dataclass(frozen=True)
+class Gust:
+    """A steady wind step (NED, ft/s) switched on at ``start_s`` (``atmosphere/wind-*-fps``)."""
+
+    north_fps: float = 0.0
+    east_fps: float = 0.0
+    down_fps: float = 0.0
+    start_s: float = 5.0
+
+
+@dataclass(frozen=True)
+class FlightConfig:
+    """What a closed-loop flight does.
+
+    Attributes
+    ----------
+    duration_s : float
+    controller_hz : float
+        Controller rate (zero-order hold); JSBSim runs at the trim's dt.
+    commands : tuple of Command
+    tracked : tuple of str, optional
+        Outputs the ideal model's reference commands (default: the commanded outputs, padded
+        with the channel's other outputs up to m).
+    initial_offset : mapping
+        Body-state offsets for regulation runs (``u, v, w`` ft/s; ``p, q, r`` rad/s; ``phi,
+        theta, psi`` rad; ``h`` ft), applied at t = 0.
+    turbulence : Turbulence, optional
+    gust : Gust, optional
+    alpha_limits_deg, nz_limits : (lo, hi)
+        Range outside which the run ends as diverged.
+    min_agl_ft : float
+        Ground contact below this height.
+    sample_every : int
+        Record every k-th controller step.
+    properties : mapping of str to float
+        JSBSim properties written after the trim is placed and before the flight (uncertainty:
+        mass, CG, aerodynamic scaling ...); each must exist in the model.
+    sensor_noise : mapping of output name to float
+        Standard deviation of white noise added to that measured output (its unit), per sample.
+    sensor_bias : mapping of output name to float
+        Constant bias added to that measured output.
+    actuator_tau_s : mapping of input name to float
+        Time constant of a first-order lag between the clipped command and the JSBSim input
+        (actuator bandwidth uncertainty); absent inputs have none.
+    noise_seed : int
+        Seed of the sensor noise.
+    anti_windup : bool
+        Tell a law with state when a limit clips its command (``clipped``: back-calculation of the
+        model-following W1 and integral states, the LQG estimator fed the applied input); ``False``
+        flies it without.
+    actuator_gain : mapping of input name to float
+        Effectiveness of that input, unknown to the controller: JSBSim receives u0 + g (u - u0), the
+        applied deviation from trim scaled by g (each column of B scaled by g in linear terms).
+    mass_delta_lbs, cg_shift_in : float
+        Weight change through the fuel and CG shift aft [in] (:func:`~flightsmc.flight.mass.apply_mass_change`),
+        applied after the trim is placed: the aircraft starts off trim.
+    command_lag_s : float
+        The default ideal model sees the demand through 1/(τ s + 1) with this τ [s] (0: not at all), so a
+        step makes its feedforward ramp instead of jump into the actuators' rate limits.
+    complementary : mapping of output name to float, optional
+        Airspeed outputs the law reads through a complementary filter with this crossover ω_c [rad/s]
+        (:class:`ComplementaryAirspeed`): the air data below ω_c, the inertial speed above, so gusts
+        are not chased. ``None``: the design's own choice (``info["complementary"]``); ``{}``: none.
+        The recorded and scored outputs stay the air data.
+    """
+
+    duration_s: float = 30.0
+    controller_hz: float = 100.0
+    commands: tuple[Command, ...] = ()
+    tracked: tuple[str, ...] | None = None
+    initial_offset: Mapping[str, float] = field(default_factory=dict)
+    turbulence: Turbulence | None = None
+    gust: Gust | None = None
+    alpha_limits_deg: tuple[float, float] = (-20.0, 40.0)
+    nz_limits: tuple[float, float] = (-4.0, 9.5)
+    min_agl_ft: float = 20.0
+    sample_every: int = 1
+    properties: Mapping[str, float] = field(default_factory=dict)
+    sensor_noise: Mapping[str, float] = field(default_factory=dict)
+    sensor_bias: Mapping[str, float] = field(default_factory=dict)
+    actuator_tau_s: Mapping[str, float] = field(default_factory=dict)
+    noise_seed: int = 0
+    anti_windup: bool = True
+    actuator_gain: Mapping[str, float] = field(default_factory=dict)
+    mass_delta_lbs: float = 0.0
+    cg_shift_in: float = 0.0
+    command_lag_s: float = 0.1
+    complementary: Mapping[str, float] | None = None
