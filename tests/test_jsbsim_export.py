@@ -202,8 +202,9 @@ def test_runner_refuses_what_the_system_does_not_model(f16):
 
 
 def test_sparse_sampling_matches_the_python_run(tmp_path):
-    """With ``sample_every = 4`` the XML runner reads JSBSim only every 4th period (the law runs
-    inside JSBSim in between); its samples equal the Python runner's at the same instants."""
+    """With ``sample_every = 4`` the XML runner reads the outputs and flight data only every 4th period
+    (the law runs inside JSBSim in between); its samples equal the Python runner's at the same instants,
+    and its limit fractions, over every step flown, the Python runner's."""
 
     from flightsmc.flight.closed_loop import FlightConfig, fly
     from flightsmc.flight.jsbsim_runner import fly_jsbsim_xml
@@ -223,6 +224,11 @@ def test_sparse_sampling_matches_the_python_run(tmp_path):
     for i in range(py.y.shape[1]):
         span = max(float(np.ptp(py.y[:, i])), 1e-12)
         assert float(np.max(np.abs(xml.y[:, i] - py.y[:, i]))) <= 1e-6 * span
+    assert py.metrics["saturation_fraction"] > 0  # a limit holds at some steps: there is something to count
+    assert xml.metrics["saturation_fraction"] == pytest.approx(py.metrics["saturation_fraction"])
+    for name, fractions in py.metrics["inputs"].items():
+        for key in ("position_limited_fraction", "rate_limited_fraction"):
+            assert xml.metrics["inputs"][name][key] == pytest.approx(fractions[key]), (name, key)
 
 
 def _assert_same_flight(a, b, *, tol=1e-6):

@@ -4,9 +4,11 @@
 about the trim it is flown from, loads it into a copy of the aircraft definition in a temporary
 JSBSim root (:func:`~flightsmc.flight.jsbsim_root.aircraft_root`; the installed files are not
 touched), switches it in and runs JSBSim. The law, the ideal model and the limits all run inside
-JSBSim; Python only writes the pilot's reference when it changes (piecewise-constant commands) and
-samples the signals for the record once per controller period. The result is a
-:class:`~flightsmc.flight.closed_loop.FlightRun` like the Python runner's, with
+JSBSim; Python only writes the pilot's reference when it changes (piecewise-constant commands), reads
+the law's s, u_e and command each controller period and the outputs and flight data on the recorded
+periods. The bookkeeping is the Python runner's (:class:`~flightsmc.flight.bookkeeping.RunBook`: limits
+and the boundary layer over every step flown, samples every ``sample_every``-th step), so the result is a
+:class:`~flightsmc.flight.bookkeeping.FlightRun` like the Python runner's, with
 ``metrics["loop_wall_s"]`` and ``metrics["loop_cpu_s"]``, the wall and process CPU time of the flight
 loop alone.
 """
