@@ -9,10 +9,8 @@ the system runs the law's own straight-line program (flightsmc.straight_line), t
 runner executes, and samples the measurements at the end of the previous frame as the Python runner does.
 """
 
-import argparse
 import json
 import re
-import sys
 import xml.etree.ElementTree as ET
 from dataclasses import replace
 from pathlib import Path
@@ -20,7 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from flightsmc.cli import export as export_cli
+from flightsmc.catalogue import load_scenario
+from flightsmc.cli import build_parser
 from flightsmc.errors import DesignError, SimulationError
 from flightsmc.flight.closed_loop import Command, FlightConfig, Turbulence, fly
 from flightsmc.flight.jsbsim_export import export_system, system_xml
@@ -32,9 +31,7 @@ from flightsmc.scenario import design_for, run_scenario
 from flightsmc.smcdesign import SMCDesign, load_design
 
 pytestmark = pytest.mark.jsbsim
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scenarios"))
-
-import f16_longitudinal  # noqa: E402
+f16_longitudinal = load_scenario("f16_longitudinal")
 
 # The scenario's design until 9d5b3b9 (static), which the tests up to the observer ones are about; the scenario
 # itself now flies an observer design with integral action (MAIN, the main job, flown at the end).
@@ -73,9 +70,8 @@ def config():
 
 
 def _cli(argv):
-    parser = argparse.ArgumentParser(prog="flightsmc")
-    export_cli.register(parser.add_subparsers(dest="command", required=True))
-    args = parser.parse_args(argv)
+    """The command's own function (its errors raise here, as main() would print them)."""
+    args = build_parser().parse_args(argv)
     return args.func(args)
 
 
@@ -246,6 +242,7 @@ def _assert_same_flight(a, b, *, tol=1e-6):
     assert b.metrics["saturation_fraction"] == pytest.approx(a.metrics["saturation_fraction"])
 
 
+@pytest.mark.slow
 def test_observer_design_flown_in_jsbsim_matches_python(trim_point):
     """The f16 ``longitudinal`` channel (q, V) with methods.design(triple, "observer") at M0.30/5000 ft, flown
     30 s in light turbulence with issue 12's commands."""
@@ -258,6 +255,7 @@ def test_observer_design_flown_in_jsbsim_matches_python(trim_point):
     _assert_same_flight(python, fly_jsbsim_xml(design, trim_point, cfg))
 
 
+@pytest.mark.slow
 def test_main_job_flown_in_jsbsim_matches_python(trim_point, main_job):
     """Observer + integral action with anti-windup, light turbulence and the scenario's commands, 30 s; the
     ideal model written by the host and inside JSBSim; and with the complementary airspeed filter."""
@@ -286,6 +284,7 @@ def test_integral_action_on_the_static_design_flown_in_jsbsim_matches_python(f16
     _assert_same_flight(python, fly_jsbsim_xml(design, tp, cfg))
 
 
+@pytest.mark.slow
 def test_without_anti_windup_both_runners_agree(trim_point, main_job):
     cfg = FlightConfig(duration_s=10.0, controller_hz=MAIN.controller_hz, commands=MAIN.commands,
                        tracked=MAIN.tracked, turbulence=MAIN.turbulence, anti_windup=False)
