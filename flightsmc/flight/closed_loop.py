@@ -8,6 +8,10 @@ u = L_x x_m + L_r r - u_e, with u_e the design's law on e_y = y_m - (y - y0).
 
 A run ends early, with the reason in :attr:`FlightRun.end_reason`, on NaN, α or load factor out of
 range, or ground contact; it never raises from inside the loop.
+
+The settings of a flight are :mod:`flightsmc.flight.config`'s; what the run keeps while it flies and the
+:class:`FlightRun` it ends in are :mod:`flightsmc.flight.bookkeeping`'s, shared with the runner of an
+exported JSBSim system (:mod:`flightsmc.flight.jsbsim_runner`). This module re-exports their names.
 """
 
 from __future__ import annotations

@@ -43,6 +43,10 @@ properties as the FCS sees them (fresher body rates and attitude, one frame less
 
 Not exported: the methods whose registry entry says why (:data:`flightsmc.methods.METHODS`), sensor noise, bias,
 actuator lag and effectiveness.
+
+One module of about 600 lines: every part (law, reference block, limits, complementary filters) writes
+components of the one ``<system>`` through the same property names and program inlining. The JSBSim root
+that loads a system is :mod:`flightsmc.flight.jsbsim_root`'s.
 """
 
 from __future__ import annotations
