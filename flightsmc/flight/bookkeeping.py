@@ -22,6 +22,7 @@ from ..defaults import FPS_PER_KT
 from ..ideal_model import unit_scale
 from ..linear_sim import run_metrics
 from ..record import RunRecord
+from .config import FlightSetup
 from .limits import LimitLog, classify_limits
 
 __all__ = ["FLIGHT_PROPERTIES", "RECORDED_FLIGHT_DATA", "STEADY_WINDOW_S", "FlightRun", "RunBook",
@@ -117,34 +118,32 @@ class RunBook:
 
     Parameters
     ----------
+    setup : FlightSetup
+        The flight as :func:`~flightsmc.flight.closed_loop.prepare_flight` set it up (trim inputs, limits,
+        controller period, the ideal model's output at every step, the tracked outputs).
     triple : DesignTriple
         The flown plant (signal names, units, m and p).
     label : str
         The flight point the run starts at (first event).
-    u0, lo, hi, rate : (m,) ndarray
-        Trim inputs, position limits (absolute) and rate limits [1/s].
-    T : float
-        Controller period [s].
-    Y_m : (n_steps + 1, p) ndarray
-        The ideal model's output at every step.
-    tracked : tuple of str
-    delta : float
-        Boundary-layer width δ.
+    law : ControlLaw
+        The law flown; its ``delta`` is the boundary layer's width δ (``gains["delta"]`` for a law
+        without one, 0 without either).
+    gains : mapping
+        The design's gains.
     every : int
         Record every ``every``-th step.
     """
 
-    def __init__(self, triple: Any, label: str, *, u0: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                 rate: np.ndarray, T: float, Y_m: np.ndarray, tracked: tuple[str, ...], delta: float,
+    def __init__(self, setup: FlightSetup, triple: Any, label: str, *, law: Any, gains: Mapping[str, float],
                  every: int) -> None:
-        self.triple, self.label, self.T, self.Y_m, self.tracked = triple, label, T, Y_m, tracked
-        self.u0, self.lo, self.hi, self.rate = u0, lo, hi, rate
-        self.delta, self.every = delta, every
+        self.triple, self.label, self.T, self.Y_m, self.tracked = triple, label, setup.T, setup.Y_m, setup.tracked
+        self.u0, self.lo, self.hi, self.rate = setup.u0, setup.lo, setup.hi, setup.rate
+        self.delta, self.every = float(getattr(law, "delta", gains.get("delta", 0.0))), every
         self.events: list[tuple[float, str, str]] = [(0.0, "INFO", f"start at {label}")]
         self.end_reason = "completed"
         self.steps_flown = 0
         self.reached = False
-        self._u0, self._lo, self._hi = u0.tolist(), lo.tolist(), hi.tolist()
+        self._u0, self._lo, self._hi = self.u0.tolist(), self.lo.tolist(), self.hi.tolist()
         self._clipped: list[tuple[int, int, bool, bool, float]] = []
         self._limits: LimitLog | None = None
         self._rows: list[tuple] = []

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 from operator import add, mul, sub
 from typing import Any
 
@@ -31,7 +30,7 @@ from ..smc.laws import Controller
 from ..smcdesign import SMCDesign
 from .aircraft import Aircraft, load_aircraft
 from .bookkeeping import FLIGHT_PROPERTIES, RECORDED_FLIGHT_DATA, FlightRun, RunBook, euler_to_quaternion
-from .config import TURBULENCE_PRESETS, Command, FlightConfig, Gust, Turbulence
+from .config import TURBULENCE_PRESETS, Command, FlightConfig, FlightSetup, Gust, Turbulence
 from .fdm import Session, trimmed_session
 from .mass import apply_mass_change
 from .trim import TrimPoint
@@ -76,43 +75,6 @@ def tracked_outputs(triple: Any, config: FlightConfig) -> tuple[str, ...]:
         if name not in commanded:
             commanded.append(name)
     return tuple(commanded)
-
-
-@dataclass(frozen=True)
-class FlightSetup:
-    """What a flight needs before its first frame (shared by the Python and JSBSim-XML runners).
-
-    Attributes
-    ----------
-    u0, y0 : ndarray
-        Inputs and outputs at the flown trim, in the design's signal order.
-    lo, hi, rate : ndarray
-        Input limits and rate limits (per second).
-    tracked : tuple of str
-        Outputs the reference commands.
-    model : IdealModel or None
-    frames : int
-        JSBSim frames per controller period T [s].
-    T : float
-    n_steps : int
-        Controller periods flown.
-    R, Y_m, U_ff : ndarray
-        Reference, ideal-model output and feedforward at every controller step.
-    """
-
-    u0: np.ndarray
-    y0: np.ndarray
-    lo: np.ndarray
-    hi: np.ndarray
-    rate: np.ndarray
-    tracked: tuple[str, ...]
-    model: IdealModel | None
-    frames: int
-    T: float
-    n_steps: int
-    R: np.ndarray
-    Y_m: np.ndarray
-    U_ff: np.ndarray
 
 
 def ideal_trajectory(model: IdealModel | None, commands: Sequence[Command], T: float, n_steps: int, p: int,
@@ -275,7 +237,7 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
     triple = flown_plant(design)
     setup = prepare_flight(design, trim_point, cfg, ac, ideal_model)
     frames, T, n_steps = setup.frames, setup.T, setup.n_steps
-    u0, y0, lo, hi, rate, tracked = setup.u0, setup.y0, setup.lo, setup.hi, setup.rate, setup.tracked
+    u0, y0, lo, hi, rate = setup.u0, setup.y0, setup.lo, setup.hi, setup.rate
     Y_m, U_ff = setup.Y_m, setup.U_ff
     law = design.law()
     ctrl = Controller(law, T)
@@ -308,8 +270,7 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
     run_fdm = s.fdm.run
 
     every = max(1, cfg.sample_every)
-    book = RunBook(triple, trim_point.flight_point.label, u0=u0, lo=lo, hi=hi, rate=rate, T=T, Y_m=Y_m,
-                   tracked=tracked, delta=float(getattr(law, "delta", design.gains.get("delta", 0.0))), every=every)
+    book = RunBook(setup, triple, trim_point.flight_point.label, law=law, gains=design.gains, every=every)
     # The loop works on plain Python floats: with a handful of signals, numpy's per-call overhead
     # would cost more than the arithmetic, and map() with operator functions beats comprehensions
     # over zip() by about 2x (see `flightsmc bench`).

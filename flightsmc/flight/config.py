@@ -1,4 +1,5 @@
-"""What a closed-loop flight does: pilot commands, turbulence, gusts and the :class:`FlightConfig` of a run.
+"""What a closed-loop flight does: pilot commands, turbulence, gusts and the :class:`FlightConfig` of a run,
+and the :class:`FlightSetup` both runners derive from it before the first frame.
 
 Read by both runners (:func:`~flightsmc.flight.closed_loop.fly` and
 :func:`~flightsmc.flight.jsbsim_runner.fly_jsbsim_xml`) and by the scenarios and campaigns that set them up;
@@ -10,12 +11,16 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import SimulationError
 
-__all__ = ["TURBULENCE_PRESETS", "Command", "Turbulence", "Gust", "FlightConfig"]
+if TYPE_CHECKING:  # pragma: no cover
+    from ..ideal_model import IdealModel
+
+__all__ = ["TURBULENCE_PRESETS", "Command", "Turbulence", "Gust", "FlightConfig", "FlightSetup"]
 
 _TURB_TYPES = {"culp": 2, "dryden": 3, "tustin": 4}
 
@@ -226,3 +231,40 @@ class FlightConfig:
     cg_shift_in: float = 0.0
     command_lag_s: float = 0.1
     complementary: Mapping[str, float] | None = None
+
+
+@dataclass(frozen=True)
+class FlightSetup:
+    """What a flight needs before its first frame (shared by the Python and JSBSim-XML runners).
+
+    Attributes
+    ----------
+    u0, y0 : ndarray
+        Inputs and outputs at the flown trim, in the design's signal order.
+    lo, hi, rate : ndarray
+        Input limits and rate limits (per second).
+    tracked : tuple of str
+        Outputs the reference commands.
+    model : IdealModel or None
+    frames : int
+        JSBSim frames per controller period T [s].
+    T : float
+    n_steps : int
+        Controller periods flown.
+    R, Y_m, U_ff : ndarray
+        Reference, ideal-model output and feedforward at every controller step.
+    """
+
+    u0: np.ndarray
+    y0: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    rate: np.ndarray
+    tracked: tuple[str, ...]
+    model: IdealModel | None
+    frames: int
+    T: float
+    n_steps: int
+    R: np.ndarray
+    Y_m: np.ndarray
+    U_ff: np.ndarray

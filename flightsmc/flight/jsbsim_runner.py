@@ -131,8 +131,7 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
                                   "controller (--controller python)")
     setup = prepare_flight(design, trim_point, cfg, ac, ideal_model)
     dt = trim_point.dt_s
-    u0, y0, lo, hi, rate, tracked, model = (setup.u0, setup.y0, setup.lo, setup.hi, setup.rate, setup.tracked,
-                                            setup.model)
+    u0, y0, model = setup.u0, setup.y0, setup.model
     if system is None:
         system = system_xml(design, ac, channel_of(design, ac), controller_hz=cfg.controller_hz, dt_s=dt,
                             u0=u0.tolist(), y0=y0.tolist(), ideal_model=model if reference == "xml" else None,
@@ -188,9 +187,7 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
     nz_lo, nz_hi = cfg.nz_limits
     gust_at = math.inf if cfg.gust is None else cfg.gust.start_s
     every = max(1, cfg.sample_every)
-    book = RunBook(triple, trim_point.flight_point.label, u0=u0, lo=lo, hi=hi, rate=rate, T=T, Y_m=Y_m,
-                   tracked=tracked, delta=float(getattr(design.law(), "delta", design.gains.get("delta", 0.0))),
-                   every=every)
+    book = RunBook(setup, triple, trim_point.flight_point.label, law=design.law(), gains=design.gains, every=every)
     measured_rows: list[tuple] = []  # the `before` values of each recorded step
     law_rows: list[tuple] = []  # the `after` values of each step flown
     recorded_steps: list[int] = []
