@@ -199,7 +199,7 @@ def simulate_linear(law: Any, plant: DesignTriple, x0: Any, *, duration: float =
     XC = sol.y[n:].T
     Y = X @ C.T
     U = np.array([law.u(Y[i], XC[i]) for i in range(t.size)]).reshape(t.size, plant.m)
-    S = np.array([law.s(Y[i], XC[i]) for i in range(t.size)]).reshape(t.size, plant.m)
+    S = np.array([law.s(Y[i], XC[i]) for i in range(t.size)]).reshape(t.size, -1)  # σ of an observer law: p wide
     delta = float(getattr(law, "delta", 0.0))
     metrics = run_metrics(t, Y, U, S, delta=delta, diverged=bool(diverged))
     return LinearRun(t=t, x=X, y=Y, u=U, s=S, outputs=plant.outputs, inputs=plant.inputs,

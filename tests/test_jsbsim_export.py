@@ -237,7 +237,8 @@ def _assert_same_flight(a, b, *, tol=1e-6):
             span = float(np.ptp(xa[:, i]))
             assert span > 0, name
             assert float(np.max(np.abs(xa[:, i] - xb[:, i]))) <= tol * span, name
-    for i in range(a.s.shape[1]):  # s = S x_c stays at round-off for the observer laws: at least 1e-9 absolute
+    assert a.s.shape == b.s.shape
+    for i in range(a.s.shape[1]):  # at least 1e-9 absolute, for a switching function that stays at round-off
         assert float(np.max(np.abs(a.s[:, i] - b.s[:, i]))) <= max(tol * float(np.ptp(a.s[:, i])), 1e-9), i
     assert b.metrics["saturation_fraction"] == pytest.approx(a.metrics["saturation_fraction"])
 

@@ -226,8 +226,10 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
     n_flown = len(law_rows)
     book.steps_flown = n_flown
     law_out = np.array(law_rows).reshape(n_flown, len(after))
-    s_all, u_e_all, command_all = law_out[:, :m], law_out[:, m:2 * m], law_out[:, 2 * m:3 * m]
-    demand_all = (law_out[:, 3 * m:] if reference == "xml" else u0 + U_ff[:n_flown]) - u_e_all
+    n_s = len(system.props["s"])  # m, or p for an observer law (its σ)
+    s_all = law_out[:, :n_s]
+    u_e_all, command_all = law_out[:, n_s:n_s + m], law_out[:, n_s + m:n_s + 2 * m]
+    demand_all = (law_out[:, n_s + 2 * m:] if reference == "xml" else u0 + U_ff[:n_flown]) - u_e_all
     book.limits_from(demand_all, command_all)
     for k in range(n_flown):
         book.check_layer(k * T, s_all[k])

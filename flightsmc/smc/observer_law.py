@@ -36,7 +36,9 @@ class ObserverSMCLaw:
         x̃'  = A x̃ + B u + L e_y - K ν                 (eq. 6.14a)
         ρ   = K_f ‖y‖ + K_g ‖u‖ + K_γ                 (eq. 6.6, solved exactly for this u)
 
-    ``s`` is s = S x̃ of eq. 6.19; it obeys ṡ = -(α/2) s, so it stays 0 from x̃(0) = 0.
+    ``s`` (what the runners record and test against the boundary layer) is σ, the switching function
+    whose boundary layer δ is. The sliding surface of eq. 6.19, S x̃ (:meth:`surface`), obeys
+    ṡ = -(α/2) s and stays 0 from x̃(0) = 0: it says nothing of how the law flies.
     """
 
     A: np.ndarray
@@ -98,7 +100,11 @@ class ObserverSMCLaw:
         return self._evaluate(y, xc)[0]
 
     def s(self, y: np.ndarray, xc: np.ndarray) -> np.ndarray:
-        """Switching function s = S x̃ of eq. 6.19."""
+        """The switching function the boundary layer bounds: σ of eq. 6.10 (:meth:`sigma`)."""
+        return self.sigma(y, xc)
+
+    def surface(self, y: np.ndarray, xc: np.ndarray) -> np.ndarray:
+        """The sliding surface s = S x̃ of eq. 6.19 (identically 0 from x̃(0) = 0)."""
         return self.S @ xc
 
     def xc_dot(self, y: np.ndarray, xc: np.ndarray) -> np.ndarray:
@@ -140,7 +146,7 @@ class ObserverSMCLaw:
         mr = prog.affine(f"{tag}mr", [(self.M, r)])
         u = [prog.let(f"{tag}u{i}", prog.lin([(1.0, a), (-1.0, b)]))
              for i, (a, b) in enumerate(zip(ul, mr, strict=True))]
-        s = prog.affine(f"{tag}s", [(self.S, x)])
+        s = sig  # σ (eq. 6.10), as :meth:`s`
         xdot = prog.affine(f"{tag}xd", [(self.A, x), (self.B, u), (self.L, ey), (self.K, r)])
         return u, s, xdot
 
