@@ -27,7 +27,7 @@ from .safe_io import controller_frames, write_json
 from .smcdesign import SMCDesign
 
 __all__ = ["ScenarioSpec", "prepare_output_dir", "design_for", "design_scenario", "run_scenario", "scenario_main",
-           "check_design_fits", "fly_points", "fly_design_file", "run_summary_row", "parse_assignments",
+           "fly_points", "fly_design_file", "run_summary_row", "parse_assignments",
            "run_scenario_main"]
 
 
@@ -97,27 +97,6 @@ def design_for(triple: Any, *, method: str, options: Mapping[str, Any]) -> SMCDe
     from .methods import design
 
     return design(triple, method, **dict(options))
-
-
-def check_design_fits(design: SMCDesign, aircraft: Any, channel: str) -> None:
-    """Refuse a design made for another aircraft or for other signals than the channel's.
-
-    Raises
-    ------
-    SimulationError
-        Naming what differs.
-    """
-    plant = design.plant  # without integral-action states and outputs
-    op = plant.operating_point
-    other = op.get("aircraft")
-    if other is not None and other != aircraft.name:
-        raise SimulationError(f"the design was made for aircraft {other!r}, not {aircraft.name!r}")
-    ch = aircraft.channel(channel)
-    if tuple(plant.inputs) != tuple(ch.inputs) or tuple(plant.outputs) != tuple(ch.outputs):
-        raise SimulationError(
-            f"the design's inputs {list(plant.inputs)} and outputs {list(plant.outputs)} do not "
-            f"match channel {channel!r} of {aircraft.name!r} (inputs {list(ch.inputs)}, outputs {list(ch.outputs)})"
-        )
 
 
 def run_summary_row(run: FlightRun, rrd: Path | None) -> dict[str, Any]:
@@ -249,7 +228,7 @@ def run_scenario(spec: ScenarioSpec, *, out: Path, duration_s: float | None = No
         raise SimulationError(f"--duration must be > 0 and <= {MAX_DURATION_S:g} s, got {duration}")
     t0 = time.perf_counter()
     ac, tp_design, triple, design = design_scenario(spec, method=method, say=say)
-    check_design_fits(design, ac, spec.channel)
+    ac.check_fits(design.plant, spec.channel, SimulationError)
     design.save(out / "design.json")
     say(f"[{spec.name}] {design.method} design on channel {spec.channel!r} "
         f"({', '.join(triple.inputs)} -> {', '.join(triple.outputs)}): {design.info.get('reason', '')}")
@@ -387,7 +366,7 @@ def fly_design_file(path: str | Path, *, points: Sequence[str] | None, out: Path
         raise SimulationError(f"{path}: the design's triple has no operating_point.aircraft/channel: it was not "
                               "linearised from a catalogue aircraft (flightsmc linearize), so there is nothing to fly")
     ac = load_aircraft(op["aircraft"])
-    check_design_fits(design, ac, op["channel"])
+    ac.check_fits(design.plant, op["channel"], SimulationError)
     wanted = list(points) if points else [op.get("flight_point")]
     if not all(wanted):
         raise SimulationError(f"{path}: give --point (the triple names no flight point)")

@@ -16,7 +16,7 @@ from flightsmc.errors import AircraftError, SimulationError, TrimError
 from flightsmc.flight.closed_loop import FlightConfig, fly
 from flightsmc.flight.linearise import linearise
 from flightsmc.flight.trim import trim
-from flightsmc.scenario import check_design_fits, prepare_output_dir, run_scenario
+from flightsmc.scenario import prepare_output_dir, run_scenario
 
 pytestmark = pytest.mark.jsbsim
 
@@ -191,11 +191,11 @@ def test_bad_input_is_refused_before_flying(f16_design, tmp_path):
 
     f16 = load_aircraft("f16")
     with pytest.raises(SimulationError, match="made for aircraft 'f16', not 'c172x'"):
-        check_design_fits(design, load_aircraft("c172x"), "lateral_full")
+        load_aircraft("c172x").check_fits(design.plant, "lateral_full", SimulationError)
     with pytest.raises(SimulationError, match="do not match channel 'lateral_full'"):
-        check_design_fits(design, f16, "lateral_full")
+        f16.check_fits(design.plant, "lateral_full", SimulationError)
     with pytest.raises(AircraftError, match="no channel 'nope'"):
-        check_design_fits(design, f16, "nope")
+        f16.check_fits(design.plant, "nope", SimulationError)
     with pytest.raises(TrimError):
         trim("f16", "mach=0.5,alt_ft=60000")
     blocker = tmp_path / "file"

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import CampaignError, FlightSmcError
+from ..errors import CampaignError, FlightSmcError, SimulationError
 from ..safe_io import check_output_dir, confined, controller_frames, plain_name, read_json, write_json
 from .definition import Campaign, ControllerSpec
 
@@ -74,7 +74,7 @@ def prepare_campaign(campaign: Campaign, out: Path, *, say: Any = None) -> dict[
     from ..flight.aircraft import load_aircraft
     from ..flight.trim import load_trim_point, trim
     from ..methods import method as method_entry
-    from ..scenario import check_design_fits, stem_of
+    from ..scenario import stem_of
     from ..smcdesign import SMCDesign
 
     say = say or (lambda *a: None)
@@ -136,7 +136,7 @@ def prepare_campaign(campaign: Campaign, out: Path, *, say: Any = None) -> dict[
             designs[c.name] = {p: d.to_dict() for p, d in loaded.items()}
             writes.update({files[p]: designs[c.name][p] for p in files})
         for d in loaded.values():
-            check_design_fits(d, ac, campaign.channel)
+            ac.check_fits(d.plant, campaign.channel, SimulationError)
             refusal = method_entry(d.method).exports
             if campaign.controller == "jsbsim-xml" and refusal is not None:
                 raise CampaignError(f"{campaign.source}: controllers.{c.name}: flight.controller = 'jsbsim-xml' "

@@ -83,7 +83,7 @@ from pathlib import Path
 from typing import Any
 
 from ..catalogue import aircraft_dir
-from ..errors import AircraftError, FlightPointError
+from ..errors import AircraftError, FlightPointError, FlightSmcError
 from ..safe_io import plain_name
 from ..tables import TomlTable
 from .flightpoint import FlightPoint, parse_flight_point, parse_grid
@@ -266,6 +266,28 @@ class Aircraft:
                 f"its channels are {sorted(self.channels)}"
             )
         return self.channels[name]
+
+    def check_fits(self, plant: Any, channel: str | Channel, error: type[FlightSmcError]) -> Channel:
+        """The channel, once ``plant`` (a design's triple without integral-action states) is known to be
+        made for this aircraft (``operating_point.aircraft``, when it says) and for the channel's signals.
+
+        Raises
+        ------
+        error
+            Naming what differs (the aircraft, or the inputs and outputs against the channel's).
+        AircraftError
+            If the aircraft has no such channel.
+        """
+        other = (plant.operating_point or {}).get("aircraft")
+        if other is not None and other != self.name:
+            raise error(f"the design was made for aircraft {other!r}, not {self.name!r}")
+        ch = self.channel(channel)
+        if tuple(plant.inputs) != tuple(ch.inputs) or tuple(plant.outputs) != tuple(ch.outputs):
+            raise error(
+                f"the design's inputs {list(plant.inputs)} and outputs {list(plant.outputs)} do not match "
+                f"channel {ch.name!r} of {self.name!r} (inputs {list(ch.inputs)}, outputs {list(ch.outputs)})"
+            )
+        return ch
 
     def input_properties(self, channel: str | Channel) -> dict[str, str]:
         """``{input name: JSBSim property a controller writes}`` for a channel, in input order."""

@@ -260,15 +260,7 @@ class ExportedSystem:
 def _check_fits(design: SMCDesign, ac: Aircraft, channel: str) -> None:
     triple = design.plant  # without integral-action states and outputs
     op = triple.operating_point or {}
-    other = op.get("aircraft")
-    if other is not None and other != ac.name:
-        raise DesignError(f"the design was made for aircraft {other!r}, not {ac.name!r}")
-    ch = ac.channel(channel)
-    if tuple(triple.inputs) != tuple(ch.inputs) or tuple(triple.outputs) != tuple(ch.outputs):
-        raise DesignError(
-            f"the design's inputs {list(triple.inputs)} and outputs {list(triple.outputs)} do not match "
-            f"channel {ch.name!r} of {ac.name!r} (inputs {list(ch.inputs)}, outputs {list(ch.outputs)})"
-        )
+    ac.check_fits(triple, channel, DesignError)
     for key, size in (("u0", triple.m), ("y0", triple.p)):
         value = op.get(key)
         if value is None or len(value) != size or not all(math.isfinite(float(v)) for v in value):
