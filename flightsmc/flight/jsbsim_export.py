@@ -133,22 +133,21 @@ def _lin(terms: Sequence[tuple[float, str]], const: float = 0.0) -> str:
 
 def _xml_expr(e: Expr, prop: Callable[[str], str]) -> str:
     """JSBSim function XML of a straight-line expression (:mod:`flightsmc.straight_line`): the same
-    operations in the same order as its Python source (``<sum>``, ``<product>`` fold left to right)."""
+    operations in the same order as its Python source (``<difference>``, ``<product>`` fold left to right;
+    a :class:`Lin` is a ``<difference>`` of its terms, the later ones negated)."""
     if isinstance(e, str):
         return f"<p>{prop(e)}</p>"
     if isinstance(e, float):
         return f"<v>{_num(e)}</v>"
     if isinstance(e, Lin):
-        parts = []
-        for coef, t in e.terms:
-            body = _xml_expr(t, prop)
-            if coef == -1.0 and isinstance(t, str):
-                parts.append(f"<p>-{prop(t)}</p>")  # JSBSim reads -x exactly (the property's sign)
-            else:
-                parts.append(body if coef == 1.0 else f"<product><v>{_num(coef)}</v>{body}</product>")
+        # a + c2 t2 + ... as <difference>a (-c2) t2 ...</difference>: a - (-(c2 t2)) rounds as a + c2 t2 and
+        # negating a coefficient or a property is exact, so the result is bit for bit the sum's; but JSBSim
+        # 1.3's <sum> and <product> copy a reference-counted pointer per argument and <difference> does not
+        # (FGFunction.cpp), which makes a long sum ~30 % dearer.
+        parts = [_term(coef, t, prop, negate=p > 0) for p, (coef, t) in enumerate(e.terms)]
         if e.const != 0.0:
-            parts.append(f"<v>{_num(e.const)}</v>")
-        return parts[0] if len(parts) == 1 else "<sum>" + "".join(parts) + "</sum>"
+            parts.append(f"<v>{_num(-e.const if parts else e.const)}</v>")
+        return parts[0] if len(parts) == 1 else "<difference>" + "".join(parts) + "</difference>"
     if isinstance(e, Prod):
         return "<product>" + "".join(_xml_expr(f, prop) for f in e.factors) + "</product>"
     if isinstance(e, Quot):
@@ -161,6 +160,23 @@ def _xml_expr(e: Expr, prop: Callable[[str], str]) -> str:
         return (f"<ifthen><le>{_xml_expr(e.a, prop)}{_xml_expr(e.b, prop)}</le>{_xml_expr(e.then, prop)}"
                 f"{_xml_expr(e.other, prop)}</ifthen>")
     raise DesignError(f"internal error: not a straight-line expression: {e!r}")  # pragma: no cover
+
+
+def _term(coef: float, t: Expr, prop: Callable[[str], str], *, negate: bool) -> str:
+    """Function XML of ``coef * t``, or of ``-(coef * t)`` with ``negate`` (a term after the first of a
+    :class:`Lin`, subtracted by ``<difference>``): a unit coefficient writes no product, and JSBSim reads
+    ``-x`` exactly (the property's sign)."""
+    c = -coef if negate else coef
+    if isinstance(t, Lin) and c == -1.0:  # -(a - b) is (-a) - (-b) exactly (rounding is symmetric)
+        t, c = Lin(tuple((-k, x) for k, x in t.terms), -t.const), 1.0
+    if isinstance(t, Prod) and c == -1.0 and isinstance(t.factors[0], (str, float)):  # -(a b) is (-a) b exactly
+        first = t.factors[0]
+        head = f"<p>-{prop(first)}</p>" if isinstance(first, str) else f"<v>{_num(-first)}</v>"
+        return "<product>" + head + "".join(_xml_expr(f, prop) for f in t.factors[1:]) + "</product>"
+    if isinstance(t, str) and c in (1.0, -1.0):
+        return f"<p>{'-' if c < 0 else ''}{prop(t)}</p>"
+    body = _xml_expr(t, prop)
+    return body if c == 1.0 else f"<product><v>{_num(c)}</v>{body}</product>"
 
 
 def _property_namer(base: str, inputs: Mapping[str, str], rename: Mapping[str, str]) -> Callable[[str], str]:
@@ -483,7 +499,7 @@ def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, con
         prev, step = spec.property, spec.rate_limit * T
         body = (f"<min><max><difference><p>{props['base'][i]}</p><p>{props['ue'][i]}</p></difference>"
                 f"<difference><p>{prev}</p><v>{_num(step)}</v></difference><v>{_num(spec.min)}</v></max>"
-                f"<sum><p>{prev}</p><v>{_num(step)}</v></sum><v>{_num(spec.max)}</v></min>")
+                f"<difference><p>{prev}</p><v>{_num(-step)}</v></difference><v>{_num(spec.max)}</v></min>")
         comps.append(_function(props["cmd"][i], body, spec.properties))
     # The anti-windup hook (excess = (base - u_e) - cmd, zero unless a limit clipped), then the states not
     # already written in place by the program (each next state replaces its state once nothing reads it).
