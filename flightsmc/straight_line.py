@@ -9,8 +9,9 @@ floating-point operations in the same order:
 - as JSBSim ``<fcs_function>`` components (:mod:`flightsmc.flight.jsbsim_export`), one per assignment.
 
 Expressions (:data:`Expr`) are a variable name, a float constant, or one of the nodes below. Their
-evaluation order is that of JSBSim's functions: ``<sum>`` and ``<product>`` fold left to right, so a
-Python ``a + b + c`` and ``<sum>a b c</sum>`` round identically; a :class:`Lin` term ``coef * expr``
+evaluation order is that of JSBSim's functions: ``<difference>`` and ``<product>`` fold left to right, so a
+Python ``a + b - c`` and ``<difference>a -b c</difference>`` round identically (the export writes a :class:`Lin`
+as a ``<difference>``, cheaper in JSBSim 1.3 than ``<sum>``; negation is exact); a :class:`Lin` term ``coef * expr``
 evaluates ``expr`` first. The matrices of a law enter as literals (``repr`` of the float: parsed back
 exactly), entries below :data:`PRUNE` of their matrix's largest one dropped (round-off of structural
 zeros, such as the off-diagonal of (FCB)⁻¹ = I under F2 = B2⁻¹): fewer terms, the same sums to double

@@ -295,3 +295,35 @@ def test_without_anti_windup_both_runners_agree(trim_point, main_job):
     with_hook = system_xml(main_job, "f16", MAIN.channel, controller_hz=60.0, dt_s=trim_point.dt_s, ideal_model=None)
     with pytest.raises(SimulationError, match="anti-windup but the flight has anti_windup=False"):
         fly_jsbsim_xml(main_job, trim_point, cfg, system=with_hook)
+
+
+def test_linear_combinations_round_in_jsbsim_as_in_python(f16):
+    """The export writes a Lin as a <difference> of its later terms negated (cheaper in JSBSim 1.3 than <sum>):
+    JSBSim must still compute bit for bit what the Python source of the same expression computes."""
+    from flightsmc.flight.jsbsim_export import _xml_expr
+    from flightsmc.straight_line import Lin, Prod, python_expr
+
+    tp, design = f16
+    rng = np.random.default_rng(7)
+    values = {f"a{i}": float(v) for i, v in enumerate(rng.normal(size=6) * 10.0 ** rng.integers(-3, 4, size=6))}
+    coefs = [float(c) for c in rng.normal(size=8)]
+    exprs = [
+        Lin(((1.0, "a0"), (-1.0, "a1"), (coefs[0], "a2"), (coefs[1], "a3")), 0.1),
+        Lin(((-1.0, "a0"), (1.0, "a4"), (coefs[2], "a5"))),
+        Lin(((coefs[3], "a1"), (-1.0, Lin(((coefs[4], "a2"), (1.0, "a3")), -0.3)), (1.0, Prod(("a4", "a5"))))),
+        Lin(((1.0, Lin(((1.0, "a0"), (coefs[5], "a1")))), (-1.0, Prod((coefs[6], "a2", "a3"))), (1.0, "a5")), 2.5),
+        Lin((), 0.7),
+    ]
+    P = "flightsmc/test"
+    lines = ['<?xml version="1.0"?>', '<system name="flightsmc_longitudinal_att">']
+    lines += [f'  <property value="{v!r}">{P}/{k}</property>' for k, v in values.items()]
+    lines.append('  <channel name="lin">')
+    lines += [f'  <fcs_function name="{P}/out{i}"><function>{_xml_expr(e, lambda n: f"{P}/{n}")}</function>'
+              '</fcs_function>' for i, e in enumerate(exprs)]
+    lines += ["  </channel>", "</system>\n"]
+    system = replace(system_xml(design, "f16", SPEC.channel, controller_hz=60.0, dt_s=tp.dt_s), xml="\n".join(lines))
+    session = xml_session(tp, system)
+    assert not _PROBLEM.search(session.load_messages), session.load_messages
+    session.fdm.run()
+    for i, e in enumerate(exprs):
+        assert session.get(f"{P}/out{i}") == eval(python_expr(e), {}, dict(values)), python_expr(e)  # noqa: S307
