@@ -230,14 +230,15 @@ class TuningProblem:
 
     def loop_frequency_response(self, loop: DiscreteLoop) -> np.ndarray:
         """G(e^{jωT}) = -K P at the plant input, (k, m, m), on :attr:`omega`."""
-        C, n, nc = self.triple.C, self.triple.n, loop.H_x.shape[0]
-        I_n, I_c = np.eye(n), np.eye(nc)
-        out = []
-        for z in self.z:
-            P = C @ np.linalg.solve(z * I_n - self.Phi, self.Gam)
-            K = loop.C_u @ np.linalg.solve(z * I_c - loop.H_x, loop.H_y) + loop.D_u if nc else loop.D_u
-            out.append(-K @ P)
-        return np.array(out)
+        C, n, nc, k = self.triple.C, self.triple.n, loop.H_x.shape[0], len(self.z)
+        zI = self.z[:, None, None]
+        P = C @ np.linalg.solve(zI * np.eye(n) - self.Phi, np.broadcast_to(self.Gam, (k, *self.Gam.shape)))
+        if nc:
+            K = loop.C_u @ np.linalg.solve(zI * np.eye(nc) - loop.H_x,
+                                           np.broadcast_to(loop.H_y, (k, *loop.H_y.shape))) + loop.D_u
+        else:
+            K = np.broadcast_to(loop.D_u, (k, *loop.D_u.shape))
+        return -K @ P
 
     def cost(self, loops: Sequence[DiscreteLoop], *, controller_unstable: float = 0.0,
              factors: Sequence[float] | None = None) -> float:
