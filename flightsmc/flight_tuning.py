@@ -9,7 +9,8 @@ engineer would judge it, Bryson-style:
     J = Σ_outputs (σ_y / ȳ)² + Σ_inputs [a² + b² + 100 (max(a - 1, 0)² + max(b - 1, 0)²)] + penalties,
     a = 3 σ_u / h, b = 2 σ_u̇ / ṙ
 
-with σ the RMS in the design turbulence (:mod:`flightsmc.gusts`, light by default), ȳ the acceptable
+with σ the RMS in the design turbulence (:mod:`flightsmc.gusts`, light by default) plus the sensors' white
+noise when the objective states it (``sensor_noise``), ȳ the acceptable
 RMS of each output, h the input's headroom from trim to its nearer limit and ṙ its rate limit (so a
 3σ excursion stays inside the position limits and a 2σ rate inside the rate limit), and penalties
 when the simultaneous disk phase margin at the plant input falls below the target, when the
@@ -75,6 +76,15 @@ class FlightObjective:
         Air-data outputs the law reads through a complementary filter with this crossover [rad/s]
         (:class:`~flightsmc.flight.closed_loop.FlightConfig` ``complementary``): the gust in them
         reaches the law only below the crossover. They are still scored as measured (air data).
+    sensor_noise : mapping of output name to float, optional
+        RMS of the white noise on each measured plant output at the controller rate, in its unit (as
+        the campaigns' ``sensor_noise``). It reaches the inputs through the law, so a law with a large
+        direct gain on an output is charged the actuator position and rate it would spend on noise;
+        without it a feedthrough gain costs nothing at high frequency and a converged search drives it
+        up (F-16 ``longitudinal_att``: 86 elevator per rad of theta error, the elevator rate-limited
+        into a departure with the campaign's noise). The outputs are scored without the noise.
+        The integrators of integral action are taken to integrate the noise-free output (they
+        low-pass it).
     """
 
     turbulence: str = "light"
@@ -83,6 +93,7 @@ class FlightObjective:
     decay_rate: float = 0.01
     effectiveness: tuple[float, ...] = (1.0, 0.6)
     complementary: Mapping[str, float] | None = None
+    sensor_noise: Mapping[str, float] | None = None
 
     def __post_init__(self) -> None:
         if self.turbulence not in TURBULENCE_LEVELS:
@@ -91,6 +102,9 @@ class FlightObjective:
             raise DesignError(f"phase_margin_deg must be in (0, 90), got {self.phase_margin_deg!r}")
         if not self.effectiveness or not all(math.isfinite(g) and g > 0 for g in self.effectiveness):
             raise DesignError(f"effectiveness must be finite factors > 0, got {self.effectiveness!r}")
+        for name, sd in (self.sensor_noise or {}).items():
+            if not (isinstance(sd, (int, float)) and math.isfinite(sd) and sd >= 0):
+                raise DesignError(f"sensor_noise of {name!r} must be a finite RMS >= 0, got {sd!r}")
 
 
 def disk_margin_fast(G: np.ndarray) -> tuple[float, float]:
@@ -139,6 +153,12 @@ class TuningProblem:
         self.y_scale = np.array([float(scale[n]) if n in scale else
                                  0.25 * unit_scale(t.units.get(n, "")) if n in plant_outputs else math.inf
                                  for n in t.outputs])
+        noise = dict(self.objective.sensor_noise or {})
+        unknown_noise = sorted(set(noise) - plant_outputs)
+        if unknown_noise:
+            raise DesignError(f"sensor_noise: {unknown_noise} are not measured outputs of the plant "
+                              f"({sorted(plant_outputs)})")
+        self.noise_sd = np.array([float(noise.get(o, 0.0)) for o in t.outputs])
         n, m = t.n, t.m
         gi = gust_inputs(t, self.gust.airspeed_fps)
         # Disturbance states: the gust filter, then one low-pass state per complementary-filtered output
@@ -201,22 +221,26 @@ class TuningProblem:
 
     def turbulence_rms(self, loop: DiscreteLoop, effectiveness: float = 1.0
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
-        """(σ_y, σ_u, σ_u̇ of the commanded inputs, covariance of [x; x_g; x_c]) in the design turbulence,
-        or None if unstable."""
+        """(σ_y, σ_u, σ_u̇ of the commanded inputs, covariance of [x; x_g; x_c]) in the design turbulence
+        and sensor noise (as :func:`~flightsmc.gusts.closed_loop_rms`: the noise v_k enters u_k through
+        D_u and the next state through Γ D_u and H_y), or None if unstable."""
         Cy, Cl, Phi, Gam = self.Cy_f, self.Cy_law, self.Phi_f, self.Gam_f * effectiveness
         nc = loop.H_x.shape[0]
         Acl = np.block([[Phi + Gam @ loop.D_u @ Cl, Gam @ loop.C_u], [loop.H_y @ Cl, loop.H_x]])
         if np.max(np.abs(np.linalg.eigvals(Acl))) >= 1.0:
             return None
-        Qcl = sla.block_diag(self.Q_f, np.zeros((nc, nc)))
+        Nv = np.vstack([Gam @ loop.D_u, loop.H_y]) * self.noise_sd
+        Du_v = loop.D_u * self.noise_sd
+        Qcl = sla.block_diag(self.Q_f, np.zeros((nc, nc))) + Nv @ Nv.T
         P = sla.solve_discrete_lyapunov(Acl, Qcl)
         Y = np.hstack([Cy, np.zeros((Cy.shape[0], nc))])
         U = np.hstack([loop.D_u @ Cl, loop.C_u])
         dU = U @ (Acl - np.eye(Acl.shape[0]))
+        cross = -np.sum((U @ Nv) * Du_v, axis=1)  # v_k is in x_{k+1} and, with a minus, in Δu_k
         sy = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", Y, P, Y), 0.0))
-        su = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", U, P, U), 0.0))
-        sdu = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", dU, P, dU) + np.einsum("ij,jk,ik->i", U, Qcl, U),
-                                 0.0)) / self.T
+        su = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", U, P, U) + np.sum(Du_v**2, axis=1), 0.0))
+        sdu = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", dU, P, dU) + np.einsum("ij,jk,ik->i", U, Qcl, U)
+                                 + 2 * np.sum(Du_v**2, axis=1) + 2 * cross, 0.0)) / self.T
         return sy, su, sdu, P
 
     def signal_rms(self, loop: DiscreteLoop, M_y: np.ndarray, M_c: np.ndarray) -> float:
@@ -226,7 +250,7 @@ class TuningProblem:
             raise DesignError("the sampled loop is not stable: no turbulence response")
         P = r[3]
         M = np.hstack([M_y @ self.Cy_law, M_c])
-        return float(math.sqrt(max(float(np.trace(M @ P @ M.T)), 0.0)))
+        return float(math.sqrt(max(float(np.trace(M @ P @ M.T)) + float(np.sum((M_y * self.noise_sd) ** 2)), 0.0)))
 
     def loop_frequency_response(self, loop: DiscreteLoop) -> np.ndarray:
         """G(e^{jωT}) = -K P at the plant input, (k, m, m), on :attr:`omega`."""
@@ -315,12 +339,22 @@ def staged_search(cost: Any, starts: Sequence[np.ndarray], evals: int, *, minimi
                                    "robust_to_effectiveness": bool(robust)}
 
 
+#: Least decay rate [1/s] of a tuned loop with integral action: a constant disturbance's error falls to e⁻³ (5 %)
+#: within a minute. The tuning drives the slowest mode onto this bound (on the F-16's ``longitudinal_att`` the
+#: observer channel of V, kept slow so that gusts are not chased through the compensator's states), so the bound
+#: is what the integral action delivers: at the former 0.02 1/s (e⁻¹ in 50 s) a CG shift of +3 in still left
+#: 0.06-0.10 ft/s of airspeed error in the last 10 s of a 60 s calm-air flight, against 0.005-0.045 ft/s at 0.05.
+INTEGRAL_DECAY_RATE = 0.05
+#: Least decay rate [1/s] without integral action: slow but stable modes are the aircraft's own.
+PLAIN_DECAY_RATE = 0.01
+
+
 def tuning_decay_rate(triple: DesignTriple) -> float:
-    """The least decay rate [1/s] a tuned loop must have: 0.02 with integral action (a constant disturbance's error
-    decays within a run), 0.01 otherwise (slow but stable modes are the aircraft's own)."""
+    """The least decay rate [1/s] a tuned loop must have: :data:`INTEGRAL_DECAY_RATE` with integral action (a
+    constant disturbance's error decays within a run), :data:`PLAIN_DECAY_RATE` otherwise."""
     from .integral import INTEGRAL_PREFIX
 
-    return 0.02 if any(o.startswith(INTEGRAL_PREFIX) for o in triple.outputs) else 0.01
+    return INTEGRAL_DECAY_RATE if any(o.startswith(INTEGRAL_PREFIX) for o in triple.outputs) else PLAIN_DECAY_RATE
 
 
 def _gain_db(alpha: float) -> float:

@@ -151,6 +151,9 @@ class ObserverOptions:
         Air-data outputs (``{"V": 0.1}``) the law reads through a complementary filter of that crossover
         [rad/s] (air data below it, inertial speed above: gusts are not chased); the design records it
         in ``info["complementary"]`` and the flight runners apply it.
+    sensor_noise : mapping, optional
+        RMS of the white noise on each measured output (``{"theta": 0.0005}``) that the flight tuning
+        charges the law for (:class:`~flightsmc.flight_tuning.FlightObjective`).
     boundary_sigmas : float
         With flight tuning and ``delta`` unset, δ is this many times the predicted RMS of ‖σ‖ in the
         design turbulence (and K_γ = g δ keeps the tuned injection gain g): turbulence then stays in the
@@ -176,9 +179,10 @@ class ObserverOptions:
     flight_tuning: bool = True
     turbulence: str = "light"
     output_scale: Any = field(default=None, compare=False)
-    tuning_evals: int = 1500
+    tuning_evals: int = 4000
     boundary_sigmas: float = 3.0
     complementary: Any = field(default=None, compare=False)
+    sensor_noise: Any = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         for name in ("B1_weight", "K_f", "K_g", "K_gamma", "uncertainty"):
@@ -1172,7 +1176,8 @@ def _flight_tuned(triple: DesignTriple, an: Any, rf: RegularForm, opts: Observer
     try:
         problem = TuningProblem(triple, opts.controller_hz,
                                 FlightObjective(turbulence=opts.turbulence, output_scale=opts.output_scale,
-                                                complementary=opts.complementary, decay_rate=tuning_decay_rate(triple)))
+                                                complementary=opts.complementary, decay_rate=tuning_decay_rate(triple),
+                                                sensor_noise=opts.sensor_noise))
     except DesignError:
         return None  # no flight condition (a thesis example): the region-based design stands
     M, g = first.matrices, first.gains
