@@ -102,6 +102,9 @@ class StaticOptions:
         Air-data outputs (``{"V": 0.1}``) the law reads through a complementary filter of that crossover
         [rad/s] (air data below it, inertial speed above: gusts are not chased); the design records it
         in ``info["complementary"]`` and the flight runners apply it.
+    sensor_noise : mapping, optional
+        RMS of the white noise on each measured output (``{"theta": 0.0005}``) that the flight tuning
+        charges the law for (:class:`~flightsmc.flight_tuning.FlightObjective`).
     boundary_sigmas : float
         See ``delta``.
     decay_rate : float, optional
@@ -127,6 +130,7 @@ class StaticOptions:
     tuning_evals: int = 1200
     boundary_sigmas: float = 3.0
     complementary: Any = field(default=None, compare=False)
+    sensor_noise: Any = field(default=None, compare=False)
     decay_rate: float | None = None
 
     def __post_init__(self) -> None:
@@ -501,7 +505,7 @@ def _flight_tuning(triple: DesignTriple, cf: CanonicalForm, K: np.ndarray, F2: n
     try:
         problem = TuningProblem(triple, opts.controller_hz, FlightObjective(
             turbulence=opts.turbulence, output_scale=opts.output_scale, decay_rate=decay,
-            complementary=opts.complementary))
+            complementary=opts.complementary, sensor_noise=opts.sensor_noise))
     except DesignError:
         return None  # no flight condition (a thesis example): the region-based design stands
     A, B, C = triple.A, triple.B, triple.C
