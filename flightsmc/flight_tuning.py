@@ -339,12 +339,13 @@ def staged_search(cost: Any, starts: Sequence[np.ndarray], evals: int, *, minimi
                                    "robust_to_effectiveness": bool(robust)}
 
 
-#: Least decay rate [1/s] of a tuned loop with integral action: a constant disturbance's error falls to e⁻³ (5 %)
-#: within a minute. The tuning drives the slowest mode onto this bound (on the F-16's ``longitudinal_att`` the
-#: observer channel of V, kept slow so that gusts are not chased through the compensator's states), so the bound
-#: is what the integral action delivers: at the former 0.02 1/s (e⁻¹ in 50 s) a CG shift of +3 in still left
-#: 0.06-0.10 ft/s of airspeed error in the last 10 s of a 60 s calm-air flight, against 0.005-0.045 ft/s at 0.05.
-INTEGRAL_DECAY_RATE = 0.05
+#: Least decay rate [1/s] of a tuned loop with integral action (e⁻¹ in 50 s). The tuning drives the slowest mode
+#: onto this bound (on the F-16's ``longitudinal_att`` the observer channel of V, kept slow so that gusts are not
+#: chased through the compensator's states), so the bound is what the integral action delivers: a CG shift of
+#: +3 in leaves 0.013-0.061 ft/s of airspeed error in the last 10 s of a 60 s calm-air flight. 0.05 1/s brings
+#: that to 0.005-0.045 ft/s but doubles the main job's pitch-attitude error in turbulence (RMS 3.5 against
+#: 1.8 mrad at M0.30/5000 ft), so the faster bound is left to a design that asks for it.
+INTEGRAL_DECAY_RATE = 0.02
 #: Least decay rate [1/s] without integral action: slow but stable modes are the aircraft's own.
 PLAIN_DECAY_RATE = 0.01
 

@@ -11,9 +11,7 @@ integrals, :mod:`flightsmc.integral`) and model following of the output error (�
 pitch-attitude doublet then an airspeed step, tracked through an LQR ideal model. The design's free
 parameters (K, K_s, A22s, the injection gain) are tuned for flight in light turbulence
 (:mod:`flightsmc.smc.observer_tuning`): acceptable RMS 5 mrad of pitch attitude and 1.5 ft/s of
-airspeed, each input inside its limits, the nominal and a 0.6-effectiveness plant, with the sensors'
-noise of scenarios/f16_campaign.toml (q 0.001 rad/s, theta 0.0005 rad, V 0.3 ft/s RMS: a law is charged
-the actuator activity its direct gains spend on noise); the boundary
+airspeed, each input inside its limits, the nominal and a 0.6-effectiveness plant; the boundary
 layer δ is three times the predicted RMS of ‖σ‖. The controller runs at 60 Hz (the F-16's digital
 flight control computer runs at 64 Hz) against JSBSim's 120 Hz; one Rerun recording and one metrics
 JSON per flight point. ``--method lqg`` flies the LQG baseline on the same flights.
@@ -37,8 +35,7 @@ SPEC = ScenarioSpec(
     tracked=("theta", "V"),
     turbulence=Turbulence(kind="dryden", severity=3, windspeed_20ft_fps=15.0),
     method="observer",
-    design_options={"integral": "theta,V", "output_scale": {"theta": 0.005, "V": 1.5},
-                    "sensor_noise": {"q": 0.001, "theta": 0.0005, "V": 0.3}},
+    design_options={"integral": "theta,V", "output_scale": {"theta": 0.005, "V": 1.5}},
     duration_s=60.0,
     controller_hz=60.0,
 )

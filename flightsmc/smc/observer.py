@@ -192,7 +192,7 @@ class ObserverOptions:
     flight_tuning: bool = True
     turbulence: str = "light"
     output_scale: Any = field(default=None, compare=False)
-    tuning_evals: int = 4000
+    tuning_evals: int = 1500
     boundary_sigmas: float = 3.0
     complementary: Any = field(default=None, compare=False)
     sensor_noise: Any = field(default=None, compare=False)

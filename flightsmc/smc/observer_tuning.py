@@ -107,7 +107,7 @@ INJECTION_LEVELS = (1.0, 0.5, 0.0)
 
 def tune_observer(problem: TuningProblem, rf: RegularForm, K0: np.ndarray, K_s0: np.ndarray, a22_0: Sequence[float],
                   g0: float, *, alpha: float, zero_re_max: float, sliding_re_max: float, max_pole: float,
-                  evals: int = 4000) -> tuple[ObserverParameters, dict]:
+                  evals: int = 1500) -> tuple[ObserverParameters, dict]:
     """Refine (Λ, K_s, A22s, g) from a first design by Nelder–Mead on the flight cost (module notes).
 
     The zeros of (A, K, C) stay left of ``zero_re_max``, the sliding poles left of ``sliding_re_max``,
