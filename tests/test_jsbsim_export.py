@@ -300,7 +300,7 @@ def test_without_anti_windup_both_runners_agree(trim_point, main_job):
 def test_linear_combinations_round_in_jsbsim_as_in_python(f16):
     """The export writes a Lin as a <difference> of its later terms negated (cheaper in JSBSim 1.3 than <sum>):
     JSBSim must still compute bit for bit what the Python source of the same expression computes."""
-    from flightsmc.flight.jsbsim_export import _xml_expr
+    from flightsmc.flight.jsbsim_export import xml_expr
     from flightsmc.straight_line import Lin, Prod, python_expr
 
     tp, design = f16
@@ -318,7 +318,7 @@ def test_linear_combinations_round_in_jsbsim_as_in_python(f16):
     lines = ['<?xml version="1.0"?>', '<system name="flightsmc_longitudinal_att">']
     lines += [f'  <property value="{v!r}">{P}/{k}</property>' for k, v in values.items()]
     lines.append('  <channel name="lin">')
-    lines += [f'  <fcs_function name="{P}/out{i}"><function>{_xml_expr(e, lambda n: f"{P}/{n}")}</function>'
+    lines += [f'  <fcs_function name="{P}/out{i}"><function>{xml_expr(e, lambda n: f"{P}/{n}")}</function>'
               '</fcs_function>' for i, e in enumerate(exprs)]
     lines += ["  </channel>", "</system>\n"]
     system = replace(system_xml(design, "f16", SPEC.channel, controller_hz=60.0, dt_s=tp.dt_s), xml="\n".join(lines))

@@ -89,6 +89,7 @@ __all__ = [
     "ExportedSystem",
     "system_xml",
     "export_system",
+    "xml_expr",
 ]
 
 #: Property prefixes JSBSim's propagator owns: at the FCS of a frame they already hold this
@@ -128,10 +129,10 @@ def _safe(name: str) -> str:
 def _lin(terms: Sequence[tuple[float, str]], const: float = 0.0) -> str:
     """Function XML for ``Σ coef * prop + const`` on property names (zero coefficients dropped, unit
     ones written without a product)."""
-    return _xml_expr(Program.lin(terms, const), str)
+    return xml_expr(Program.lin(terms, const), str)
 
 
-def _xml_expr(e: Expr, prop: Callable[[str], str]) -> str:
+def xml_expr(e: Expr, prop: Callable[[str], str]) -> str:
     """JSBSim function XML of a straight-line expression (:mod:`flightsmc.straight_line`): the same
     operations in the same order as its Python source (``<difference>``, ``<product>`` fold left to right;
     a :class:`Lin` is a ``<difference>`` of its terms, the later ones negated)."""
@@ -149,16 +150,16 @@ def _xml_expr(e: Expr, prop: Callable[[str], str]) -> str:
             parts.append(f"<v>{_num(-e.const if parts else e.const)}</v>")
         return parts[0] if len(parts) == 1 else "<difference>" + "".join(parts) + "</difference>"
     if isinstance(e, Prod):
-        return "<product>" + "".join(_xml_expr(f, prop) for f in e.factors) + "</product>"
+        return "<product>" + "".join(xml_expr(f, prop) for f in e.factors) + "</product>"
     if isinstance(e, Quot):
-        return f"<quotient>{_xml_expr(e.num, prop)}{_xml_expr(e.den, prop)}</quotient>"
+        return f"<quotient>{xml_expr(e.num, prop)}{xml_expr(e.den, prop)}</quotient>"
     if isinstance(e, Sqrt):
-        return f"<sqrt>{_xml_expr(e.arg, prop)}</sqrt>"
+        return f"<sqrt>{xml_expr(e.arg, prop)}</sqrt>"
     if isinstance(e, Max):
-        return "<max>" + "".join(_xml_expr(a, prop) for a in e.args) + "</max>"
+        return "<max>" + "".join(xml_expr(a, prop) for a in e.args) + "</max>"
     if isinstance(e, IfLe):
-        return (f"<ifthen><le>{_xml_expr(e.a, prop)}{_xml_expr(e.b, prop)}</le>{_xml_expr(e.then, prop)}"
-                f"{_xml_expr(e.other, prop)}</ifthen>")
+        return (f"<ifthen><le>{xml_expr(e.a, prop)}{xml_expr(e.b, prop)}</le>{xml_expr(e.then, prop)}"
+                f"{xml_expr(e.other, prop)}</ifthen>")
     raise DesignError(f"internal error: not a straight-line expression: {e!r}")  # pragma: no cover
 
 
@@ -172,10 +173,10 @@ def _term(coef: float, t: Expr, prop: Callable[[str], str], *, negate: bool) -> 
     if isinstance(t, Prod) and c == -1.0 and isinstance(t.factors[0], (str, float)):  # -(a b) is (-a) b exactly
         first = t.factors[0]
         head = f"<p>-{prop(first)}</p>" if isinstance(first, str) else f"<v>{_num(-first)}</v>"
-        return "<product>" + head + "".join(_xml_expr(f, prop) for f in t.factors[1:]) + "</product>"
+        return "<product>" + head + "".join(xml_expr(f, prop) for f in t.factors[1:]) + "</product>"
     if isinstance(t, str) and c in (1.0, -1.0):
         return f"<p>{'-' if c < 0 else ''}{prop(t)}</p>"
-    body = _xml_expr(t, prop)
+    body = xml_expr(t, prop)
     return body if c == 1.0 else f"<product><v>{_num(c)}</v>{body}</product>"
 
 
@@ -188,7 +189,7 @@ def _property_namer(base: str, inputs: Mapping[str, str], rename: Mapping[str, s
 
 def _program_components(assignments: Sequence[tuple[str, Expr]], prop: Callable[[str], str]) -> list[str]:
     """One ``<fcs_function>`` per assignment, in order."""
-    return [_function(prop(name), _xml_expr(e, prop)) for name, e in assignments]
+    return [_function(prop(name), xml_expr(e, prop)) for name, e in assignments]
 
 
 def _in_place(order: Sequence[tuple[str, Expr]], x_next: Sequence[Expr], final: Sequence[Expr]) -> dict[str, int]:
@@ -492,7 +493,7 @@ def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, con
     for outputs, targets in ((law_u, props["ue"]), (law_s, props["s"])):
         for e, target in zip(outputs, targets, strict=True):
             if not isinstance(e, str) or prop(e) != target:
-                comps.append(_function(target, _xml_expr(e, prop)))
+                comps.append(_function(target, xml_expr(e, prop)))
     # u = min(max(base - u_e, u_prev - R T, lo), u_prev + R T, hi), u_prev the input as it stands.
     for i, name in enumerate(triple.inputs):
         spec = ac.inputs[name]
@@ -509,7 +510,7 @@ def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, con
     comps += _program_components(hook_live, prop)
     for i, e in enumerate(final):
         if prop(_name_of(e)) != props["xc"][i]:
-            comps.append(_function(props["xc"][i], _xml_expr(e, prop)))
+            comps.append(_function(props["xc"][i], xml_expr(e, prop)))
     if model is not None:
         Phi, Gamma = model.discretise(T)
         comps += _discrete_update(props["xm"], Phi, Gamma, props["ref"], f"{P}/xm-next")
