@@ -35,6 +35,7 @@ from .ideal_model import unit_scale
 from .triple import DesignTriple
 
 __all__ = ["FlightObjective", "TuningProblem", "TURBULENCE_LEVELS", "INFEASIBLE", "disk_margin_fast", "staged_search",
+           "has_flight_condition",
            "tuning_decay_rate"]
 
 #: The cost of an infeasible candidate (unstable or too slowly decaying sampled loop): above any
@@ -348,6 +349,19 @@ def staged_search(cost: Any, starts: Sequence[np.ndarray], evals: int, *, minimi
 INTEGRAL_DECAY_RATE = 0.02
 #: Least decay rate [1/s] without integral action: slow but stable modes are the aircraft's own.
 PLAIN_DECAY_RATE = 0.01
+
+
+def has_flight_condition(triple: DesignTriple) -> bool:
+    """Whether ``triple`` carries what a flight tuning needs (a JSBSim linearisation's operating point: the
+    flight condition of :func:`~flightsmc.gusts.gust_model_for` and each input's limits and rate limit).
+    A design without it (a thesis example) keeps its region-based gains; any other problem with a tuning's
+    options is an error, not a reason to skip the tuning."""
+    op = triple.operating_point if isinstance(triple.operating_point, Mapping) else {}
+    cond = op.get("conditions", {})
+    altitude = cond.get("altitude_ft", op.get("body_state", {}).get("h"))
+    inputs = set(triple.inputs)
+    return (altitude is not None and cond.get("vt_fps") is not None
+            and inputs <= set(op.get("input_limits", {})) and inputs <= set(op.get("input_rate_limits", {})))
 
 
 def tuning_decay_rate(triple: DesignTriple) -> float:

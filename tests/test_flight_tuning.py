@@ -192,3 +192,19 @@ def test_every_method_holds_trim_in_calm_air(method):
     phi = np.degrees(np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y)))
     assert np.max(np.abs(theta - theta[0])) < 0.5 and np.max(np.abs(phi - phi[0])) < 0.5, method
 
+
+
+@pytest.mark.jsbsim
+@pytest.mark.parametrize("method", ["static", "observer"])
+def test_a_misnamed_tuning_output_is_refused_not_a_skipped_tuning(method):
+    """A tuning option naming an output the plant lacks is a DesignError naming it; before, the design caught
+    it as 'no flight condition' and silently kept its untuned gains."""
+    from flightsmc.flight.linearise import linearise
+    from flightsmc.flight.trim import trim
+    from flightsmc.flight_tuning import has_flight_condition
+    from flightsmc.methods import design
+
+    triple = linearise(trim("f16", "mach=0.30,alt_ft=5000"), "longitudinal_att")
+    assert has_flight_condition(triple)
+    with pytest.raises(DesignError, match=r"sensor_noise: \['Vt'\] are not measured outputs"):
+        design(triple, method, sensor_noise={"Vt": 0.3})

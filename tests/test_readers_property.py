@@ -15,7 +15,7 @@ import tomllib
 from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from reference_systems import thesis_triple
 
@@ -232,6 +232,8 @@ def test_cli_numeric_options(capsys, case, text):
     from flightsmc.cli import build_parser
 
     prefix, option = case
+    # argparse drops a lone "--" (its end-of-options marker) even as "--opt=--": the option then stays unset.
+    assume(text != "--")
     try:
         args = build_parser().parse_args([*prefix, f"{option}={text}"])
     except SystemExit as exc:

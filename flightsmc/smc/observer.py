@@ -414,18 +414,17 @@ def _flight_tuned(triple: DesignTriple, an: Any, rf: RegularForm, opts: Observer
     triple has no flight condition or the tuning is off."""
     from dataclasses import replace
 
-    from ..flight_tuning import FlightObjective, TuningProblem, tuning_decay_rate
+    from ..flight_tuning import FlightObjective, TuningProblem, has_flight_condition, tuning_decay_rate
     from .observer_tuning import observer_loop, tune_observer
 
     if not opts.flight_tuning or opts.tuning_evals == 0 or (opts.K is not None and opts.K_s is not None):
         return None
-    try:
-        problem = TuningProblem(triple, opts.controller_hz,
-                                FlightObjective(turbulence=opts.turbulence, output_scale=opts.output_scale,
-                                                complementary=opts.complementary, decay_rate=tuning_decay_rate(triple),
-                                                sensor_noise=opts.sensor_noise))
-    except DesignError:
-        return None  # no flight condition (a thesis example): the region-based design stands
+    if not has_flight_condition(triple):
+        return None  # a thesis example: the region-based design stands
+    problem = TuningProblem(triple, opts.controller_hz,
+                            FlightObjective(turbulence=opts.turbulence, output_scale=opts.output_scale,
+                                            complementary=opts.complementary, decay_rate=tuning_decay_rate(triple),
+                                            sensor_noise=opts.sensor_noise))
     M, g = first.matrices, first.gains
     region = PoleRegion(**first.info["region"])
     obs_region = PoleRegion(**first.info["observer_region"])
