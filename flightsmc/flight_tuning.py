@@ -30,12 +30,12 @@ import numpy as np
 import scipy.linalg as sla
 
 from .errors import DesignError
-from .gusts import DiscreteLoop, GustModel, gust_inputs, gust_model_for
+from .gusts import DiscreteLoop, GustModel, flight_condition, gust_inputs, gust_model_for
 from .ideal_model import unit_scale
 from .triple import DesignTriple
 
 __all__ = ["FlightObjective", "TuningProblem", "TURBULENCE_LEVELS", "INFEASIBLE", "disk_margin_fast", "staged_search",
-           "has_flight_condition",
+           "has_flight_condition", "input_limits_known",
            "tuning_decay_rate"]
 
 #: The cost of an infeasible candidate (unstable or too slowly decaying sampled loop): above any
@@ -144,7 +144,7 @@ class TuningProblem:
         op = t.operating_point
         limits, rates = op.get("input_limits", {}), op.get("input_rate_limits", {})
         u0 = dict(zip(t.inputs, op.get("u0", [0.0] * t.m), strict=True))
-        if set(limits) < set(t.inputs) or set(rates) < set(t.inputs):
+        if not input_limits_known(t):
             raise DesignError("flight tuning needs each input's limits and rate limit in operating_point "
                               "(input_limits, input_rate_limits): linearise from a catalogue aircraft")
         self.headroom = np.array([max(min(u0[n] - limits[n][0], limits[n][1] - u0[n]), 1e-6) for n in t.inputs])
@@ -351,17 +351,19 @@ INTEGRAL_DECAY_RATE = 0.02
 PLAIN_DECAY_RATE = 0.01
 
 
+def input_limits_known(triple: DesignTriple) -> bool:
+    """Whether the triple's operating point gives every input its limits and rate limit."""
+    op = triple.operating_point if isinstance(triple.operating_point, Mapping) else {}
+    inputs = set(triple.inputs)
+    return inputs <= set(op.get("input_limits", {})) and inputs <= set(op.get("input_rate_limits", {}))
+
+
 def has_flight_condition(triple: DesignTriple) -> bool:
     """Whether ``triple`` carries what a flight tuning needs (a JSBSim linearisation's operating point: the
-    flight condition of :func:`~flightsmc.gusts.gust_model_for` and each input's limits and rate limit).
-    A design without it (a thesis example) keeps its region-based gains; any other problem with a tuning's
-    options is an error, not a reason to skip the tuning."""
-    op = triple.operating_point if isinstance(triple.operating_point, Mapping) else {}
-    cond = op.get("conditions", {})
-    altitude = cond.get("altitude_ft", op.get("body_state", {}).get("h"))
-    inputs = set(triple.inputs)
-    return (altitude is not None and cond.get("vt_fps") is not None
-            and inputs <= set(op.get("input_limits", {})) and inputs <= set(op.get("input_rate_limits", {})))
+    :func:`~flightsmc.gusts.flight_condition` and each input's limits and rate limit). A design without it
+    (a thesis example) keeps its region-based gains; any other problem with a tuning's options is an
+    error, not a reason to skip the tuning."""
+    return flight_condition(triple) is not None and input_limits_known(triple)
 
 
 def tuning_decay_rate(triple: DesignTriple) -> float:

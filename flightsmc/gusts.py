@@ -48,7 +48,7 @@ import scipy.linalg as sla
 
 from .errors import DesignError
 
-__all__ = ["GustModel", "gust_model", "gust_model_for", "GustInputs", "gust_inputs", "poe_sigma",
+__all__ = ["GustModel", "gust_model", "gust_model_for", "flight_condition", "GustInputs", "gust_inputs", "poe_sigma",
            "DiscreteLoop", "closed_loop_rms"]
 
 #: MIL-F-8785C Fig. 7: RMS gust intensity [ft/s] by probability-of-exceedance index (rows 1..7) and
@@ -161,16 +161,24 @@ def gust_model_for(triple: Any, *, severity: int, windspeed_20ft_fps: float) -> 
     DesignError
         If the triple has no flight condition (it did not come from a JSBSim linearisation).
     """
+    condition = flight_condition(triple)
+    if condition is None:
+        raise DesignError("a gust model needs the triple's flight condition (operating_point.conditions with "
+                          "vt_fps and an altitude): linearise it from a catalogue aircraft")
+    h, V = condition
+    b = float(triple.operating_point["conditions"].get("wingspan_ft") or 30.0)
+    return gust_model(severity=severity, windspeed_20ft_fps=windspeed_20ft_fps, altitude_ft=h,
+                      airspeed_fps=V, wingspan_ft=b)
+
+
+def flight_condition(triple: Any) -> tuple[float, float] | None:
+    """(altitude [ft], true airspeed [ft/s]) of the triple's operating point, or None when it has none (it
+    did not come from a JSBSim linearisation)."""
     op = triple.operating_point if isinstance(triple.operating_point, Mapping) else {}
     cond = op.get("conditions", {})
     h = cond.get("altitude_ft", op.get("body_state", {}).get("h"))
     V = cond.get("vt_fps")
-    if h is None or V is None:
-        raise DesignError("a gust model needs the triple's flight condition (operating_point.conditions with "
-                          "vt_fps and an altitude): linearise it from a catalogue aircraft")
-    b = float(cond.get("wingspan_ft") or 30.0)
-    return gust_model(severity=severity, windspeed_20ft_fps=windspeed_20ft_fps, altitude_ft=float(h),
-                      airspeed_fps=float(V), wingspan_ft=b)
+    return None if h is None or V is None else (float(h), float(V))
 
 
 @dataclass(frozen=True)
