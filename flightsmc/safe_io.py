@@ -424,8 +424,9 @@ def number(value: Any, name: str, error: type[FlightSmcError], *, lo: float = -m
     Raises
     ------
     error
-        Naming ``name``, the range and the value.
+        Naming ``name`` (line breaks in it escaped: a name may come from a file's keys), the range and the value.
     """
+    name = name.replace("\n", "\\n").replace("\r", "\\r")
     ok = isinstance(value, (int, float)) and not isinstance(value, bool)
     try:
         x = float(value) if ok else math.nan  # a huge int overflows
