@@ -60,7 +60,7 @@ from .analysis import analyze, complex_pairs
 from .defaults import DEFAULT_CONTROLLER_HZ
 from .discretise import zoh
 from .errors import DesignError, SimulationError
-from .ideal_model import unit_scale
+from .ideal_model import riccati, unit_scale
 from .integral import DEFAULT_TRACKING_TIME_S, augment, check_integral_outputs, default_integral_outputs, parse_outputs
 from .smcdesign import SMCDesign
 from .triple import DesignTriple
@@ -206,7 +206,7 @@ def _dlqr(Phi: np.ndarray, Gamma: np.ndarray, Q: np.ndarray, R: np.ndarray, what
     import control
 
     try:
-        K, _, _ = control.dlqr(Phi, Gamma, Q, R)
+        K, _, _ = riccati(control.dlqr, Phi, Gamma, Q, R)
     except Exception as exc:  # python-control raises ValueError / LinAlgError / ControlArgument variants
         raise DesignError(f"{what}: no stabilising LQR gain (is (A, B) stabilisable? {exc})") from None
     return np.asarray(K, float)
@@ -218,7 +218,7 @@ def _dlqe(Phi: np.ndarray, Gamma: np.ndarray, C: np.ndarray, QN: np.ndarray, RN:
     import control
 
     try:
-        L, P, _ = control.dlqe(Phi, Gamma, C, QN, RN)
+        L, P, _ = riccati(control.dlqe, Phi, Gamma, C, QN, RN)
     except Exception as exc:
         raise DesignError(f"no Kalman filter: is (A, C) detectable with these outputs? ({exc})") from None
     P = np.asarray(P, float)

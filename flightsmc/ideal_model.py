@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -327,6 +328,25 @@ def _paired_pole_threshold(poles: np.ndarray, k: int, limit: float) -> float:
     return float(np.sqrt(speeds[j - 1] * speeds[j])) if j < speeds.size else limit
 
 
+def riccati(solver: Any, *args: Any) -> Any:
+    """``solver(*args)`` (python-control's ``lqr``, ``dlqr`` or ``dlqe``) by slycot, then by scipy.
+
+    slycot's SB02OD refuses some well-posed but badly scaled problems ("roundoff changed values of some
+    complex eigenvalues"): the f16 ``longitudinal_att`` triple at M0.30/5000 ft read back from its JSON
+    file, 6e-11 away from the one in memory, was refused by ``dlqr`` with Bryson weights spanning
+    1e-3 to 4e2. scipy's solver, which balances the pencil, solves it to 2e-15 of the same gain.
+
+    Raises
+    ------
+    Exception
+        The scipy solver's exception when both fail.
+    """
+    try:
+        return solver(*args, method="slycot")
+    except Exception:  # python-control raises ValueError / LinAlgError / ControlArgument / ControlSlycot
+        return solver(*args, method="scipy")
+
+
 def lqr_ideal_model(triple: DesignTriple, tracked: Sequence[str], *,
                     output_scale: Mapping[str, float] | None = None,
                     input_scale: Mapping[str, float] | None = None,
@@ -366,7 +386,7 @@ def lqr_ideal_model(triple: DesignTriple, tracked: Sequence[str], *,
     Q = triple.C.T @ np.diag(1.0 / ys**2) @ triple.C + state_weight * np.eye(triple.n)
     R = np.diag(1.0 / us**2)
     try:
-        K, _, _ = control.lqr(triple.A, triple.B, Q, R)
+        K, _, _ = riccati(control.lqr, triple.A, triple.B, Q, R)
     except Exception as exc:  # python-control raises ValueError/LinAlgError variants
         raise DesignError(f"no LQR ideal model: (A, B) not stabilisable with these weights ({exc})") from None
     L_x = -np.asarray(K)

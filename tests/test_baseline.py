@@ -7,7 +7,8 @@ import re
 import control
 import numpy as np
 import pytest
-from reference_systems import f16_longitudinal_att
+import scipy.linalg
+from reference_systems import DATA, f16_longitudinal_att
 
 from flightsmc.cli import main
 from flightsmc.errors import DesignError, SimulationError
@@ -15,6 +16,7 @@ from flightsmc.linear_sim import simulate_linear, simulate_sampled
 from flightsmc.methods import METHODS, design
 from flightsmc.smc.laws import Controller
 from flightsmc.smcdesign import SMCDesign, load_design
+from flightsmc.triple import DesignTriple
 
 HZ = 60.0
 T = 1.0 / HZ
@@ -71,6 +73,26 @@ def test_lqg_gains_are_python_controls_dlqr_and_dlqe_on_the_zoh_plant(f16, lqg):
     assert w["output_scale"] == {"q": 0.05, "V": 10.0, "theta": 0.05}
     assert w["input_scale"] == {"elevator": 0.5, "throttle": 0.25}
     assert lqg.gains["controller_hz"] == HZ and lqg.sliding_poles.size == 0
+
+
+def test_lqg_designs_a_triple_slycot_refuses(f16):
+    """The same F-16 channel written by ``flightsmc linearize`` (``data/..._cli.json``, 6e-11 from the
+    in-memory linearisation of ``data/f16_longitudinal_att_M030_5000.json``): slycot's SB02OD refuses
+    its Riccati equation ("roundoff changed values of some complex eigenvalues") and the LQG design
+    failed. The gain is now scipy's, and it must be the neighbouring triple's to 1e-6 and stabilise."""
+    cli = DesignTriple.from_dict(json.loads((DATA / "f16_longitudinal_att_M030_5000_cli.json").read_text()))
+    assert np.max(np.abs(cli.A - f16.A)) < 1e-9
+    near, refused = design(f16, "lqg"), design(cli, "lqg")
+    np.testing.assert_allclose(refused.matrices["K"], near.matrices["K"], rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(refused.matrices["L_c"], near.matrices["L_c"], rtol=1e-6, atol=1e-9)
+    assert refused.info["sampled"]["spectral_radius"] < 1.0
+    Phi, Gamma = refused.matrices["Phi"], refused.matrices["Gamma"]
+    Q, R = refused.info["weights"]["Q"], refused.info["weights"]["R"]
+    K = refused.matrices["K"]
+    # The discrete Riccati equation holds for the gain's P: K = (R + Γ'PΓ)⁻¹Γ'PΦ with P the DARE solution.
+    P = scipy.linalg.solve_discrete_are(Phi, Gamma, Q, R)
+    np.testing.assert_allclose(K, np.linalg.solve(R + Gamma.T @ P @ Gamma, Gamma.T @ P @ Phi), rtol=1e-8, atol=1e-10)
+    assert design(cli, "lqi").info["sampled"]["spectral_radius"] < 1.0
 
 
 def test_lqi_gains_are_dlqr_on_the_plant_with_its_own_integrators(f16, lqi):
