@@ -35,7 +35,7 @@ from .ideal_model import unit_scale
 from .triple import DesignTriple
 
 __all__ = ["FlightObjective", "TuningProblem", "TURBULENCE_LEVELS", "INFEASIBLE", "disk_margin_fast", "staged_search",
-           "has_flight_condition", "input_limits_known",
+           "has_flight_condition", "input_limits_known", "tuning_problems", "check_tuning_extras",
            "tuning_decay_rate"]
 
 #: The cost of an infeasible candidate (unstable or too slowly decaying sampled loop): above any
@@ -311,13 +311,18 @@ class TuningProblem:
         return out
 
 
-def staged_search(cost: Any, starts: Sequence[np.ndarray], evals: int, *, minimise: Any
+def staged_search(cost: Any, starts: Sequence[np.ndarray], evals: int, *, minimise: Any, restarts: int = 0
                   ) -> tuple[np.ndarray, dict[str, Any]]:
     """Minimise ``cost(x, factors)`` in two stages: on the nominal plant alone (``factors=(1.0,)``) from
     the best of ``starts`` with 60 % of ``evals``, then on every effectiveness factor of the objective
     from that optimum with the rest. A first design whose loop does not survive the degraded plant
     would otherwise leave the whole search in the infeasible region; when the second stage finds no
-    feasible point the nominal optimum is kept and the report says so.
+    feasible point the nominal optimum is kept and the report says so. Each of ``restarts`` then runs
+    the second stage again from the optimum so far with a fresh start (``evals // 2`` evaluations):
+    Nelder–Mead's simplex collapses in the 19 dimensions of the F-16's observer tuning, and where it
+    stops then depends on rounding: two linearisations 6e-11 apart ended at costs 18.9 and 19.9 and
+    flew pitch-attitude RMS 1.8 and 3.8 mrad; after one restart five linearisations 1e-11 apart
+    ended at 18.381-18.388.
 
     Returns
     -------
@@ -334,18 +339,24 @@ def staged_search(cost: Any, starts: Sequence[np.ndarray], evals: int, *, minimi
     J1_full = cost(x1)
     res2 = minimise(cost, x1, max(evals - int(0.6 * evals), 50))
     x2, J2 = (res2.x, float(res2.fun)) if res2.fun < J1_full else (x1, float(J1_full))
+    nfev = len(starts) + int(res1.nfev) + int(res2.nfev) + 1
+    for _ in range(restarts if J2 < INFEASIBLE else 0):
+        res = minimise(cost, x2, max(evals // 2, 50))
+        nfev += int(res.nfev)
+        if res.fun < J2:
+            x2, J2 = res.x, float(res.fun)
     robust = J2 < INFEASIBLE
     return (x2 if robust else x1), {"cost_initial": J0, "cost_nominal": J1, "cost": J2 if robust else None,
-                                   "evaluations": len(starts) + int(res1.nfev) + int(res2.nfev) + 1,
+                                   "evaluations": nfev,
                                    "robust_to_effectiveness": bool(robust)}
 
 
 #: Least decay rate [1/s] of a tuned loop with integral action (e⁻¹ in 50 s). The tuning drives the slowest mode
 #: onto this bound (on the F-16's ``longitudinal_att`` the observer channel of V, kept slow so that gusts are not
-#: chased through the compensator's states), so the bound is what the integral action delivers: a CG shift of
-#: +3 in leaves 0.013-0.061 ft/s of airspeed error in the last 10 s of a 60 s calm-air flight. 0.05 1/s brings
-#: that to 0.005-0.045 ft/s but doubles the main job's pitch-attitude error in turbulence (RMS 3.5 against
-#: 1.8 mrad at M0.30/5000 ft), so the faster bound is left to a design that asks for it.
+#: chased through the compensator's states), so the bound is what the integral action delivers. A design can ask
+#: for more (``decay_rate``): the main job asks 0.03 1/s, which halves the airspeed error a CG shift of +3 in
+#: leaves after 60 s in calm air; 0.04-0.05 1/s take it under 0.05 ft/s but cost pitch-attitude tracking or the
+#: campaign's worst case (measured in the issue-13 note).
 INTEGRAL_DECAY_RATE = 0.02
 #: Least decay rate [1/s] without integral action: slow but stable modes are the aircraft's own.
 PLAIN_DECAY_RATE = 0.01
@@ -376,3 +387,37 @@ def tuning_decay_rate(triple: DesignTriple) -> float:
 
 def _gain_db(alpha: float) -> float:
     return 20.0 * math.log10((1 + alpha / 2) / (1 - alpha / 2)) if alpha < 2 else math.inf
+
+
+def check_tuning_extras(opts: Any) -> None:
+    """Validate (and freeze) a design's ``tuning_restarts``, ``effectiveness`` and ``tuning_plants`` options."""
+    if not (isinstance(opts.tuning_restarts, int) and 0 <= opts.tuning_restarts <= 20):
+        raise DesignError(f"tuning_restarts must be an integer in [0, 20], got {opts.tuning_restarts!r}")
+    object.__setattr__(opts, "effectiveness", tuple(opts.effectiveness))
+    object.__setattr__(opts, "tuning_plants", tuple(opts.tuning_plants))
+    if not all(isinstance(t, DesignTriple) for t in opts.tuning_plants):
+        raise DesignError("tuning_plants must be DesignTriple linearisations of the design's channel, got "
+                          f"{[type(t).__name__ for t in opts.tuning_plants]}")
+
+
+def tuning_problems(triple: DesignTriple, hz: float, objective: FlightObjective,
+                    plants: Sequence[DesignTriple] = ()) -> tuple[TuningProblem, list[TuningProblem]]:
+    """The tuning problem of the design triple and one per other plant of the same channel (the same inputs
+    and outputs; states may add actuator lags), each with its flight condition.
+
+    Raises
+    ------
+    DesignError
+        If a plant's inputs or outputs are not the triple's, or it has no flight condition.
+    """
+    others = []
+    for other in plants:
+        for what in ("inputs", "outputs"):
+            if getattr(other, what) != getattr(triple, what):
+                raise DesignError(f"tuning_plants: a plant's {what} {list(getattr(other, what))} are not the design "
+                                  f"triple's {list(getattr(triple, what))}; linearise the same channel at each point")
+        if not has_flight_condition(other):
+            raise DesignError("tuning_plants: a plant has no flight condition in its operating_point; "
+                              "linearise it from a catalogue aircraft (flightsmc linearize)")
+        others.append(TuningProblem(other, hz, objective))
+    return TuningProblem(triple, hz, objective), others

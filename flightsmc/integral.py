@@ -343,6 +343,8 @@ def with_integral_action(designer: Any, triple: DesignTriple, outputs: Sequence[
     if not (np.isfinite(tracking_time_s) and tracking_time_s >= 0):
         raise DesignError(f"tracking_time_s must be a finite number >= 0 s, got {tracking_time_s!r}")
     outs = check_integral_outputs(triple, outputs)
+    if getattr(options, "tuning_plants", ()):  # the other flight points' plants, augmented alike
+        options = dataclasses.replace(options, tuning_plants=tuple(augment(t, outs) for t in options.tuning_plants))
     design = designer(augment(triple, outs), options)
     return dataclasses.replace(design, info=dict(design.info) | {"integral": list(outs)},
                                gains=dict(design.gains) | {"tracking_time_s": float(tracking_time_s)})

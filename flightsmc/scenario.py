@@ -19,7 +19,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from .errors import FlightSmcError, SimulationError
+from .errors import DesignError, FlightSmcError, SimulationError
 from .flight.closed_loop import Command, FlightConfig, FlightRun, Turbulence, fly
 from .formatting import format_complex
 from .record import write_recording
@@ -93,10 +93,47 @@ def prepare_output_dir(path: str | Path) -> Path:
 
 
 def design_for(triple: Any, *, method: str, options: Mapping[str, Any]) -> SMCDesign:
-    """Design for a triple by method name (``auto`` picks the analysis's recommendation)."""
+    """Design for a triple by method name (``auto`` picks the analysis's recommendation).
+
+    The option ``tuning_points`` (flight-point texts) becomes ``tuning_plants``: the triple's channel
+    trimmed and linearised at each point (its aircraft, channel and FCS from ``operating_point``), so
+    that the flight tuning scores the law at every point it will fly; ``tuning_actuator_tau_s``
+    (``{"elevator": 0.05}``) puts a first-order lag of that time constant [s] on those inputs of
+    these plants (actuators slower than the linearisation's, as the campaigns draw them).
+    """
     from .methods import design
 
-    return design(triple, method, **dict(options))
+    opts = dict(options)
+    points = opts.pop("tuning_points", None)
+    lags = opts.pop("tuning_actuator_tau_s", None) or {}
+    if points:
+        opts["tuning_plants"] = tuple(linearisations_at(triple, points, lags=lags))
+    elif lags:
+        raise DesignError("tuning_actuator_tau_s applies to the plants of tuning_points; name the points too")
+    return design(triple, method, **opts)
+
+
+def linearisations_at(triple: Any, points: Sequence[str], *, lags: Mapping[str, float] | None = None) -> list[Any]:
+    """The channel of ``triple`` (a JSBSim linearisation) trimmed and linearised at each of ``points``, with a
+    first-order lag ``lags[input]`` [s] on those inputs (:func:`~flightsmc.flight.engine.augment_engine_lag`)."""
+    from .flight.engine import augment_engine_lag
+    from .flight.linearise import linearise
+    from .flight.trim import trim
+
+    op = triple.operating_point if isinstance(triple.operating_point, Mapping) else {}
+    if not {"aircraft", "channel"} <= set(op):
+        raise DesignError("tuning_points needs a triple linearised from a catalogue aircraft (its operating_point "
+                          "names the aircraft and channel); this one has none")
+    if isinstance(points, str) or not all(isinstance(p, str) for p in points):
+        raise DesignError(f"tuning_points must be a list of flight points such as 'mach=0.45,alt_ft=10000', "
+                          f"got {points!r}")
+    plants = []
+    for p in points:
+        plant = linearise(trim(op["aircraft"], p, fcs=op.get("fcs")), op["channel"])
+        for name, tau in (lags or {}).items():
+            plant = augment_engine_lag(plant, float(tau), input=name, state=f"lag_{name}")
+        plants.append(plant)
+    return plants
 
 
 def run_summary_row(run: FlightRun, rrd: Path | None) -> dict[str, Any]:
@@ -262,6 +299,8 @@ def options_for(method: str, options: Mapping[str, Any]) -> dict[str, Any]:
         return dict(options)
     entry = method_entry(method)
     accepted = entry.option_names() | ({"integral"} if entry.integral is None else set())
+    if "tuning_plants" in accepted:
+        accepted |= {"tuning_points", "tuning_actuator_tau_s"}  # design_for makes the plants from the points
     if method in ("lqg", "lqi"):
         accepted = accepted - set(_BASELINE_OWN)
     return {k: v for k, v in options.items() if k in accepted}

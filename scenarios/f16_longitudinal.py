@@ -11,10 +11,15 @@ integrals, :mod:`flightsmc.integral`) and model following of the output error (�
 pitch-attitude doublet then an airspeed step, tracked through an LQR ideal model. The design's free
 parameters (K, K_s, A22s, the injection gain) are tuned for flight in light turbulence
 (:mod:`flightsmc.smc.observer_tuning`): acceptable RMS 5 mrad of pitch attitude and 1.5 ft/s of
-airspeed, each input inside its limits, the nominal and a 0.6-effectiveness plant; the boundary
-layer δ is three times the predicted RMS of ‖σ‖. The controller runs at 60 Hz (the F-16's digital
-flight control computer runs at 64 Hz) against JSBSim's 120 Hz; one Rerun recording and one metrics
-JSON per flight point. ``--method lqg`` flies the LQG baseline on the same flights.
+airspeed, each input inside its limits, the nominal and a 0.6-effectiveness plant, scored at the
+design point and on the linearisations of the two other points flown with a 0.05 s elevator and a
+0.5 s throttle lag (the slowest actuators the campaigns draw), so that gains good at M0.30 do not
+limit-cycle at the faster points; every mode decays at 0.03 1/s or faster (the airspeed integral's
+is the slowest), and the search is restarted three times from its optimum (rounding in the
+linearisation then moves the pitch-attitude RMS by under 10 %, against 2.5 times with none). The
+boundary layer δ is three times the predicted RMS of ‖σ‖. The controller runs at 60 Hz (the F-16's
+digital flight control computer runs at 64 Hz) against JSBSim's 120 Hz; one Rerun recording and one
+metrics JSON per flight point. ``--method lqg`` flies the LQG baseline on the same flights.
 
     python scenarios/f16_longitudinal.py --out out/f16_longitudinal [--duration 60] [--seed 0] [--spawn]
 """
@@ -35,7 +40,10 @@ SPEC = ScenarioSpec(
     tracked=("theta", "V"),
     turbulence=Turbulence(kind="dryden", severity=3, windspeed_20ft_fps=15.0),
     method="observer",
-    design_options={"integral": "theta,V", "output_scale": {"theta": 0.005, "V": 1.5}},
+    design_options={"integral": "theta,V", "output_scale": {"theta": 0.005, "V": 1.5},
+                    "tuning_points": ("mach=0.45,alt_ft=10000", "mach=0.50,alt_ft=15000"),
+                    "tuning_actuator_tau_s": {"elevator": 0.05, "throttle": 0.5}, "tuning_restarts": 3,
+                    "decay_rate": 0.03},
     duration_s=60.0,
     controller_hz=60.0,
 )

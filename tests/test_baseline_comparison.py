@@ -16,7 +16,7 @@ from flightsmc.flight.closed_loop import FlightConfig, fly
 from flightsmc.flight.linearise import linearise
 from flightsmc.flight.trim import trim
 from flightsmc.methods import design
-from flightsmc.scenario import options_for
+from flightsmc.scenario import design_for, options_for
 
 f16_longitudinal = load_scenario("f16_longitudinal")
 
@@ -28,7 +28,7 @@ SPEC = f16_longitudinal.SPEC
 def pair():
     tps = {p: trim(SPEC.aircraft, p) for p in SPEC.flight_points}
     triple = linearise(tps[SPEC.design_point], SPEC.channel)
-    smc = design(triple, SPEC.method, controller_hz=SPEC.controller_hz, **SPEC.design_options)
+    smc = design_for(triple, method=SPEC.method, options={"controller_hz": SPEC.controller_hz, **SPEC.design_options})
     lqg = design(triple, "lqg", **options_for("lqg", {"controller_hz": SPEC.controller_hz, **SPEC.design_options}))
     return tps, smc, lqg
 
@@ -59,12 +59,19 @@ def test_main_job_tracks_like_the_lqg_inside_every_limit(pair):
 
 @pytest.mark.slow
 def test_integral_action_removes_the_cg_shift_error(pair):
-    # Calm air, CG +3 in, 60 s: the mean error over the last 10 s. theta within 0.2 mrad (the issue's bound); V within
-    # 0.1 ft/s (the issue asks 0.05: 0.064 is reached at M0.50, see the issue note). The LQG keeps a theta offset.
+    # Calm air, CG +3 in: the mean error over the last 10 s of a 120 s flight, theta within 0.2 mrad and V within
+    # 0.05 ft/s (the issue's bounds). The slowest mode of the main job decays at its bound, 0.03 1/s (the V integral,
+    # kept slow so that gusts are not chased), so a 60 s flight leaves 0.08 ft/s at M0.30 (see the issue note); the test
+    # asks for the steady state and that the error is still falling at 60 s. The LQG keeps a theta offset.
     tps, smc, lqg = pair
+    assert smc.info["sampled"]["decay_rate"] >= SPEC.design_options["decay_rate"] * (1 - 1e-6)
     for point in SPEC.flight_points:
-        run = _fly(smc, tps[point], seed=None, duration=60.0, cg_shift_in=3.0)
+        run = _fly(smc, tps[point], seed=None, duration=120.0, cg_shift_in=3.0)
         sse = run.metrics["steady_state_error"]
-        assert abs(sse["theta"]) <= 2e-4 and abs(sse["V"]) <= 0.1, (point, sse)
+        assert abs(sse["theta"]) <= 2e-4 and abs(sse["V"]) <= 0.05, (point, sse)
+        iV = run.outputs.index("V")
+        e = run.y[:, iV] - run.y_ideal[:, iV]
+        at = [abs(e[np.searchsorted(run.t, t)]) for t in (50.0, 60.0, 110.0)]
+        assert at[0] > at[1] > at[2], (point, at)
     base = _fly(lqg, tps[SPEC.flight_points[0]], seed=None, duration=60.0, cg_shift_in=3.0)
     assert abs(base.metrics["steady_state_error"]["theta"]) > 1e-3

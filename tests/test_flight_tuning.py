@@ -10,7 +10,7 @@ import pytest
 
 from flightsmc.errors import DesignError
 from flightsmc.flight.closed_loop import Command, FlightConfig, Turbulence, fly
-from flightsmc.flight_tuning import FlightObjective, TuningProblem
+from flightsmc.flight_tuning import FlightObjective, TuningProblem, staged_search
 from flightsmc.gusts import DiscreteLoop, closed_loop_rms, gust_model, gust_model_for, poe_sigma
 from flightsmc.sampled import linearise_law, zoh
 
@@ -208,3 +208,57 @@ def test_a_misnamed_tuning_output_is_refused_not_a_skipped_tuning(method):
     assert has_flight_condition(triple)
     with pytest.raises(DesignError, match=r"sensor_noise: \['Vt'\] are not measured outputs"):
         design(triple, method, sensor_noise={"Vt": 0.3})
+
+
+def test_staged_search_restarts_never_raise_the_cost_and_count_their_evaluations():
+    # A narrow valley (Rosenbrock) in which Nelder-Mead stalls: each restart starts a fresh simplex at the optimum
+    # so far and is kept only if it is lower; the report counts every evaluation.
+    import scipy.optimize as so
+
+    calls = []
+
+    def cost(x, factors=None):
+        calls.append(1)
+        return float(so.rosen(x))
+
+    def minimise(f, x, n):
+        return so.minimize(f, x, method="Nelder-Mead", options={"maxfev": n, "xatol": 1e-10, "fatol": 1e-12})
+
+    starts = [np.full(6, -1.2)]
+    reports = []
+    for restarts in (0, 2):
+        calls.clear()
+        x, rep = staged_search(cost, starts, 600, minimise=minimise, restarts=restarts)
+        assert rep["evaluations"] == len(calls) and rep["cost"] == pytest.approx(float(so.rosen(x)), rel=1e-12)
+        reports.append(rep)
+    assert reports[1]["cost"] <= reports[0]["cost"]
+    assert reports[1]["evaluations"] > reports[0]["evaluations"]
+
+
+def test_tuning_plants_must_be_the_same_channel_and_points_need_an_aircraft():
+    from reference_systems import f16_longitudinal_att
+
+    from flightsmc.flight.linearise import linearise
+    from flightsmc.flight.trim import trim
+    from flightsmc.methods import design
+    from flightsmc.scenario import design_for
+
+    tp = trim("f16", "mach=0.30,alt_ft=5000")
+    triple = linearise(tp, "longitudinal_att")
+    lateral = linearise(tp, "lateral")
+    with pytest.raises(DesignError, match=r"tuning_plants: a plant's inputs \['aileron', 'rudder'\] are not"):
+        design(triple, "observer", tuning_plants=(lateral,))
+    with pytest.raises(DesignError, match="decay_rate must be > 0 1/s or None"):
+        design(triple, "observer", decay_rate=-0.03)
+    with pytest.raises(DesignError, match=r"tuning_restarts must be an integer in \[0, 20\]"):
+        design(triple, "static", tuning_restarts=50)
+    with pytest.raises(DesignError, match="tuning_plants must be DesignTriple"):
+        design(triple, "observer", tuning_plants=("mach=0.45,alt_ft=10000",))
+    with pytest.raises(DesignError, match="tuning_actuator_tau_s applies to the plants of tuning_points"):
+        design_for(triple, method="observer", options={"tuning_actuator_tau_s": {"elevator": 0.05}})
+    with pytest.raises(DesignError, match="tuning_points must be a list of flight points"):
+        design_for(triple, method="observer", options={"tuning_points": "mach=0.45,alt_ft=10000"})
+    bare = f16_longitudinal_att()
+    bare = type(bare)(A=bare.A, B=bare.B, C=bare.C, states=bare.states, inputs=bare.inputs, outputs=bare.outputs)
+    with pytest.raises(DesignError, match="tuning_points needs a triple linearised from a catalogue aircraft"):
+        design_for(bare, method="observer", options={"tuning_points": ["mach=0.45,alt_ft=10000"]})

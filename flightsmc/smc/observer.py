@@ -60,6 +60,7 @@ from ..canonical import (
 )
 from ..defaults import DEFAULT_MAX_POLE, ZERO_TOL
 from ..errors import DesignError, FlightSmcError, RegionError, StructureError
+from ..flight_tuning import check_tuning_extras
 from ..formatting import format_complex
 from ..margins import elementwise_margin, elementwise_sensitivity, worst_direction_abscissa
 from ..robust import (
@@ -159,7 +160,22 @@ class ObserverOptions:
         Acceptable RMS of each output in that turbulence (see
         :class:`~flightsmc.flight_tuning.FlightObjective`).
     tuning_evals : int
-        Cost evaluations of the flight tuning.
+        Cost evaluations of the flight tuning (per restart).
+    tuning_restarts : int
+        Times the tuning's last stage is restarted from its optimum with a fresh simplex
+        (:func:`~flightsmc.flight_tuning.staged_search`).
+    decay_rate : float, optional
+        Least decay rate [1/s] of the tuned sampled loop (default
+        :func:`~flightsmc.flight_tuning.tuning_decay_rate`: 0.02 with integral action, 0.01 without).
+    effectiveness : tuple of float
+        Input effectiveness factors the tuning scores the loop at (see
+        :class:`~flightsmc.flight_tuning.FlightObjective`).
+    tuning_plants : tuple of DesignTriple
+        Linearisations of the same channel at the other flight points the design will fly (the same
+        inputs and outputs, states that may add actuator lags, each with its flight condition): the
+        tuning scores the one law on each of them as on the design triple, the costs added, so that
+        gains good at the design point do not depart at another
+        (:func:`~flightsmc.scenario.design_for` makes them from ``tuning_points``).
     complementary : mapping, optional
         Air-data outputs (``{"V": 0.1}``) the law reads through a complementary filter of that crossover
         [rad/s] (air data below it, inertial speed above: gusts are not chased); the design records it
@@ -193,6 +209,10 @@ class ObserverOptions:
     turbulence: str = "light"
     output_scale: Any = field(default=None, compare=False)
     tuning_evals: int = 1500
+    tuning_restarts: int = 0
+    decay_rate: float | None = None
+    effectiveness: tuple[float, ...] = (1.0, 0.6)
+    tuning_plants: tuple[DesignTriple, ...] = field(default=(), compare=False)
     boundary_sigmas: float = 3.0
     complementary: Any = field(default=None, compare=False)
     sensor_noise: Any = field(default=None, compare=False)
@@ -215,6 +235,9 @@ class ObserverOptions:
             raise DesignError(f"controller_hz must be a rate in (0, 10000] Hz, got {self.controller_hz!r}")
         if not (isinstance(self.tuning_evals, int) and 0 <= self.tuning_evals <= 100000):
             raise DesignError(f"tuning_evals must be an integer in [0, 100000], got {self.tuning_evals!r}")
+        check_tuning_extras(self)
+        if self.decay_rate is not None and not (math.isfinite(self.decay_rate) and self.decay_rate > 0):
+            raise DesignError(f"decay_rate must be > 0 1/s or None, got {self.decay_rate!r}")
         if not (math.isfinite(self.boundary_sigmas) and self.boundary_sigmas > 0):
             raise DesignError(f"boundary_sigmas must be > 0, got {self.boundary_sigmas!r}")
         if self.A22s_poles is not None:
@@ -414,17 +437,18 @@ def _flight_tuned(triple: DesignTriple, an: Any, rf: RegularForm, opts: Observer
     triple has no flight condition or the tuning is off."""
     from dataclasses import replace
 
-    from ..flight_tuning import FlightObjective, TuningProblem, has_flight_condition, tuning_decay_rate
+    from ..flight_tuning import FlightObjective, has_flight_condition, tuning_decay_rate, tuning_problems
     from .observer_tuning import observer_loop, tune_observer
 
     if not opts.flight_tuning or opts.tuning_evals == 0 or (opts.K is not None and opts.K_s is not None):
         return None
     if not has_flight_condition(triple):
         return None  # a thesis example: the region-based design stands
-    problem = TuningProblem(triple, opts.controller_hz,
-                            FlightObjective(turbulence=opts.turbulence, output_scale=opts.output_scale,
-                                            complementary=opts.complementary, decay_rate=tuning_decay_rate(triple),
-                                            sensor_noise=opts.sensor_noise))
+    decay = opts.decay_rate if opts.decay_rate is not None else tuning_decay_rate(triple)
+    objective = FlightObjective(turbulence=opts.turbulence, output_scale=opts.output_scale,
+                                complementary=opts.complementary, decay_rate=decay,
+                                sensor_noise=opts.sensor_noise, effectiveness=opts.effectiveness)
+    problem, others = tuning_problems(triple, opts.controller_hz, objective, opts.tuning_plants)
     M, g = first.matrices, first.gains
     region = PoleRegion(**first.info["region"])
     obs_region = PoleRegion(**first.info["observer_region"])
@@ -432,7 +456,7 @@ def _flight_tuned(triple: DesignTriple, an: Any, rf: RegularForm, opts: Observer
         problem, rf, M["K"], M["K_s"], np.diag(M["A22s"]), g["K_gamma"] / g["delta"], alpha=opts.alpha,
         zero_re_max=obs_region.re_max if opts.observer_region is not None else -0.1,
         sliding_re_max=region.re_max if opts.region is not None else -0.2, max_pole=opts.max_pole,
-        evals=opts.tuning_evals)
+        evals=opts.tuning_evals, restarts=opts.tuning_restarts, others=others)
     delta, K_gamma = opts.delta, opts.K_gamma
     if opts.delta is None:
         loop, _ = observer_loop(triple.A, triple.B, triple.C, par.K, par.L, par.S, par.G_l, par.G_nu, problem.T)

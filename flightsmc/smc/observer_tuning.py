@@ -107,12 +107,15 @@ INJECTION_LEVELS = (1.0, 0.5, 0.0)
 
 def tune_observer(problem: TuningProblem, rf: RegularForm, K0: np.ndarray, K_s0: np.ndarray, a22_0: Sequence[float],
                   g0: float, *, alpha: float, zero_re_max: float, sliding_re_max: float, max_pole: float,
-                  evals: int = 1500) -> tuple[ObserverParameters, dict]:
+                  evals: int = 1500, restarts: int = 0, others: Sequence[TuningProblem] = ()
+                  ) -> tuple[ObserverParameters, dict]:
     """Refine (Λ, K_s, A22s, g) from a first design by Nelder–Mead on the flight cost (module notes).
 
     The zeros of (A, K, C) stay left of ``zero_re_max``, the sliding poles left of ``sliding_re_max``,
-    every continuous closed-loop pole within ``max_pole``; ``evals`` cost evaluations in all, so the
-    result depends on the inputs only, never on machine load.
+    every continuous closed-loop pole within ``max_pole``; ``evals`` cost evaluations in all (and half
+    as many for each of ``restarts``), so the result depends on the inputs only, never on machine load.
+    The law made from ``problem``'s triple is scored on ``problem``'s plant and on each of ``others``
+    (the same channel linearised at other flight points), the costs added.
 
     Returns
     -------
@@ -157,12 +160,13 @@ def tune_observer(problem: TuningProblem, rf: RegularForm, K0: np.ndarray, K_s0:
                 return INFEASIBLE * (1.0 + speed / max_pole)
             worst_comp = max(worst_comp, float(np.max(comp.real)))
             loops.append(loop)
-        return problem.cost(loops, controller_unstable=max(worst_comp, 0.0), factors=factors)
+        unstable = max(worst_comp, 0.0)
+        return sum(p.cost(loops, controller_unstable=unstable, factors=factors) for p in (problem, *others))
 
     # Start from the first design's K, K_s and A22s, with the injection gain of least cost among a few
     # decades (the first design's δ is chosen for speed, not for flight: its gain can be far too high).
     starts = [np.concatenate([x0[:-1], [math.log(gs)]]) for gs in (g0, 1.0, 0.3, 3.0, 0.1, 10.0, 0.01)]
-    x, stages = staged_search(cost, starts, evals, minimise=lambda f, x_, n: so.minimize(
+    x, stages = staged_search(cost, starts, evals, restarts=restarts, minimise=lambda f, x_, n: so.minimize(
         f, x_, method="Nelder-Mead", options={"maxfev": n, "xatol": 1e-5, "fatol": 1e-6, "adaptive": True}))
     par = unpack(x)
     loop, _ = observer_loop(A, B, C, par.K, par.L, par.S, par.G_l, par.G_nu, problem.T)

@@ -30,6 +30,7 @@ from ..analysis import analyze, complex_pairs, require_regular_form_assumptions
 from ..canonical import CanonicalForm, canonical_form
 from ..defaults import DEFAULT_MAX_POLE
 from ..errors import DesignError, StructureError
+from ..flight_tuning import check_tuning_extras
 from ..robust import DEFAULT_REGION, PoleRegion, eigenvector_condition, place_output_feedback, robustness_measures
 from ..sampled import (
     DEFAULT_CONTROLLER_HZ,
@@ -98,6 +99,9 @@ class StaticOptions:
         Acceptable RMS of each output in that turbulence (:class:`~flightsmc.flight_tuning.FlightObjective`).
     tuning_evals : int
         Cost evaluations of the flight tuning.
+    tuning_restarts, effectiveness, tuning_plants
+        As :class:`~flightsmc.smc.observer.ObserverOptions`: restarts of the tuning's last stage, the
+        effectiveness factors it scores, and linearisations at the other flight points it also scores.
     complementary : mapping, optional
         Air-data outputs (``{"V": 0.1}``) the law reads through a complementary filter of that crossover
         [rad/s] (air data below it, inertial speed above: gusts are not chased); the design records it
@@ -128,6 +132,9 @@ class StaticOptions:
     turbulence: str = "light"
     output_scale: Any = field(default=None, compare=False)
     tuning_evals: int = 1200
+    tuning_restarts: int = 0
+    effectiveness: tuple[float, ...] = (1.0, 0.6)
+    tuning_plants: tuple[DesignTriple, ...] = field(default=(), compare=False)
     boundary_sigmas: float = 3.0
     complementary: Any = field(default=None, compare=False)
     sensor_noise: Any = field(default=None, compare=False)
@@ -146,6 +153,7 @@ class StaticOptions:
             raise DesignError(f"delta (boundary layer of eq. 2.33) must be > 0, got {self.delta}")
         if not (isinstance(self.tuning_evals, int) and 0 <= self.tuning_evals <= 100000):
             raise DesignError(f"tuning_evals must be an integer in [0, 100000], got {self.tuning_evals!r}")
+        check_tuning_extras(self)
         if self.reach_rate is not None and not (np.isfinite(self.reach_rate) and self.reach_rate >= 0):
             raise DesignError(f"reach_rate must be a finite number >= 0 1/s, got {self.reach_rate}")
         if not (np.isfinite(self.max_pole) and self.max_pole > 0):
@@ -496,7 +504,7 @@ def _flight_tuning(triple: DesignTriple, cf: CanonicalForm, K: np.ndarray, F2: n
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict, float] | None:
     """(K, N, G_l, report, δ) refined for flight (:mod:`flightsmc.smc.static_tuning`), or None when the
     triple has no flight condition or the tuning is off."""
-    from ..flight_tuning import FlightObjective, TuningProblem, has_flight_condition, tuning_decay_rate
+    from ..flight_tuning import FlightObjective, has_flight_condition, tuning_decay_rate, tuning_problems
     from .static_tuning import reaching_N, static_loop, tune_static
 
     if not opts.flight_tuning or opts.tuning_evals == 0 or K.size == 0 or opts.controller_hz is None:
@@ -504,13 +512,14 @@ def _flight_tuning(triple: DesignTriple, cf: CanonicalForm, K: np.ndarray, F2: n
     if not has_flight_condition(triple):
         return None  # a thesis example: the region-based design stands
     decay = opts.decay_rate if opts.decay_rate is not None else tuning_decay_rate(triple)
-    problem = TuningProblem(triple, opts.controller_hz, FlightObjective(
+    problem, others = tuning_problems(triple, opts.controller_hz, FlightObjective(
         turbulence=opts.turbulence, output_scale=opts.output_scale, decay_rate=decay,
-        complementary=opts.complementary, sensor_noise=opts.sensor_noise))
+        complementary=opts.complementary, sensor_noise=opts.sensor_noise, effectiveness=opts.effectiveness),
+        opts.tuning_plants)
     A, B, C = triple.A, triple.B, triple.C
     K_t, beta, gamma, report = tune_static(problem, cf, K, F2, alpha=opts.alpha, gamma0=float(reach["gamma"]) or 1.0,
                                            beta0=float(reach["beta"]), region=region, max_pole=opts.max_pole,
-                                           evals=opts.tuning_evals)
+                                           evals=opts.tuning_evals, restarts=opts.tuning_restarts, others=others)
     F = cf.F(K_t, F2)
     N = reaching_N(A, C, F, beta, gamma)
     G_l = F @ C @ A @ N + 0.5 * opts.alpha * F

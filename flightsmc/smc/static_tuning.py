@@ -19,6 +19,7 @@ RMS, actuator headroom and rate limits, disk margin, a stable sampled loop).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 import scipy.optimize as so
@@ -46,9 +47,11 @@ def static_loop(B: np.ndarray, C: np.ndarray, F: np.ndarray, G_l: np.ndarray, T:
 
 def tune_static(problem: TuningProblem, cf: CanonicalForm, K0: np.ndarray, F2: np.ndarray | None, *,
                 alpha: float, gamma0: float, beta0: float, region: PoleRegion, max_pole: float,
-                evals: int = 1200) -> tuple[np.ndarray, float, np.ndarray, dict]:
+                evals: int = 1200, restarts: int = 0, others: Sequence[TuningProblem] = ()
+                ) -> tuple[np.ndarray, float, np.ndarray, dict]:
     """Refine the surface gain K, β and the per-channel rates γ from a first design (Powell's method on
-    the flight cost from the two best of a few starts, ``evals`` evaluations: deterministic).
+    the flight cost from the two best of a few starts, ``evals`` evaluations and half as many per restart:
+    deterministic). The law is scored on ``problem``'s plant and on each of ``others``, the costs added.
 
     The assignable sliding poles eig(Ã11 - A122 K C̃1) (eq. 4.58) stay in ``region``, every
     closed-loop pole within ``max_pole`` and every reaching rate γ_i within max_pole/3 (the cap of
@@ -94,14 +97,14 @@ def tune_static(problem: TuningProblem, cf: CanonicalForm, K0: np.ndarray, F2: n
         speed = float(np.max(np.abs(np.linalg.eigvals(A + B @ loop.D_u @ C))))
         if speed > max_pole or float(np.max(gamma)) > max_pole / 3:
             return INFEASIBLE * (1.0 + speed / max_pole + float(np.max(gamma)) / max_pole)
-        return problem.cost([loop], factors=factors)
+        return sum(p.cost([loop], factors=factors) for p in (problem, *others))
 
     # Starts: the first design's K with a grid of β and (common) rates; the search then runs from the two
     # best, half the evaluations each.
     logit = lambda b: math.log(min(max(b, 1e-3), 1 - 1e-3) / (1 - min(max(b, 1e-3), 1 - 1e-3)))  # noqa: E731
     starts = [np.concatenate([K0.ravel(), [logit(b)], np.full(m, math.log(max(g, 1e-4)))])
               for b in (beta0, 0.5, 0.0) for g in (gamma0, 3.0, 1.0, 0.3, 0.1)]
-    x, stages = staged_search(cost, starts, evals, minimise=lambda f, x_, n: so.minimize(
+    x, stages = staged_search(cost, starts, evals, restarts=restarts, minimise=lambda f, x_, n: so.minimize(
         f, x_, method="Powell", options={"maxfev": n, "xtol": 1e-4, "ftol": 1e-7}))
     K, F, G_l, beta, gamma = matrices(x)
     return K, beta, gamma, stages | {
