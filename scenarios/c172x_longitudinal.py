@@ -5,7 +5,9 @@ Aircraft: JSBSim ``c172x``, channel ``longitudinal_att``: elevator and throttle 
 120 KCAS at 3000 ft with light Dryden turbulence.
 Purpose: the static output-feedback SMC of thesis Chapter 4 on a light aircraft's longitudinal
 channel, its surface gain and one reaching rate per channel tuned for light turbulence
-(:mod:`flightsmc.smc.static_tuning`): a pitch-attitude doublet (2.3 deg) then an airspeed step
+(:mod:`flightsmc.smc.static_tuning`) at the design point and on the linearisations at 80 and 120 KCAS
+with the engine's identified 1.4 s lag on the throttle (at 120 KCAS the throttle trims at 0.88, 0.12
+below full power), the search restarted once from its optimum: a pitch-attitude doublet (2.3 deg) then an airspeed step
 (5 ft/s), tracked through an LQR ideal model (§7.3.1), the controller at 60 Hz against JSBSim's 120 Hz.
 
 The c172x's elevator actuator has a 0.05 rad hysteresis (about 0.11 of the command range), which no
@@ -32,7 +34,9 @@ SPEC = ScenarioSpec(
               Command("V", "step", 5.0, start_s=15.0)),
     tracked=("theta", "V"),
     turbulence=Turbulence(kind="dryden", severity=3, windspeed_20ft_fps=15.0),
-    design_options={"region": "re_max=-0.6,abs_max=6"},
+    design_options={"region": "re_max=-0.6,abs_max=6",
+                    "tuning_points": ("vc_kts=80,alt_ft=3000", "vc_kts=120,alt_ft=3000"),
+                    "tuning_actuator_tau_s": {"throttle": 1.4}, "tuning_restarts": 1},
     duration_s=60.0,
     controller_hz=60.0,
 )
