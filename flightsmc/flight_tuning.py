@@ -354,9 +354,9 @@ def staged_search(cost: Any, starts: Sequence[np.ndarray], evals: int, *, minimi
 #: Least decay rate [1/s] of a tuned loop with integral action (e⁻¹ in 50 s). The tuning drives the slowest mode
 #: onto this bound (on the F-16's ``longitudinal_att`` the observer channel of V, kept slow so that gusts are not
 #: chased through the compensator's states), so the bound is what the integral action delivers. A design can ask
-#: for more (``decay_rate``): the main job asks 0.03 1/s, which halves the airspeed error a CG shift of +3 in
-#: leaves after 60 s in calm air; 0.04-0.05 1/s take it under 0.05 ft/s but cost pitch-attitude tracking or the
-#: campaign's worst case (measured in the issue-13 note).
+#: for more (``decay_rate``): the main job asks 0.045 1/s, which takes the airspeed error a CG shift of +3 in
+#: leaves after 60 s in calm air from 0.13 to 0.036 ft/s at M0.30/5000 ft for a pitch-attitude RMS 7 % larger
+#: (tuned at its three flight points; measured in the issue-13 note).
 INTEGRAL_DECAY_RATE = 0.02
 #: Least decay rate [1/s] without integral action: slow but stable modes are the aircraft's own.
 PLAIN_DECAY_RATE = 0.01

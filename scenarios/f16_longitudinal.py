@@ -14,7 +14,7 @@ parameters (K, K_s, A22s, the injection gain) are tuned for flight in light turb
 airspeed, each input inside its limits, the nominal and a 0.6-effectiveness plant, scored at the
 design point and on the linearisations of the two other points flown with a 0.05 s elevator and a
 0.5 s throttle lag (the slowest actuators the campaigns draw), so that gains good at M0.30 do not
-limit-cycle at the faster points; every mode decays at 0.03 1/s or faster (the airspeed integral's
+limit-cycle at the faster points; every mode decays at 0.045 1/s or faster (the airspeed integral's
 is the slowest), and the search is restarted three times from its optimum (rounding in the
 linearisation then moves the pitch-attitude RMS by under 10 %, against 2.5 times with none). The
 boundary layer δ is three times the predicted RMS of ‖σ‖. The controller runs at 60 Hz (the F-16's
@@ -43,7 +43,7 @@ SPEC = ScenarioSpec(
     design_options={"integral": "theta,V", "output_scale": {"theta": 0.005, "V": 1.5},
                     "tuning_points": ("mach=0.45,alt_ft=10000", "mach=0.50,alt_ft=15000"),
                     "tuning_actuator_tau_s": {"elevator": 0.05, "throttle": 0.5}, "tuning_restarts": 3,
-                    "decay_rate": 0.03},
+                    "decay_rate": 0.045},
     duration_s=60.0,
     controller_hz=60.0,
 )
