@@ -35,7 +35,7 @@ from .ideal_model import unit_scale
 from .triple import DesignTriple
 
 __all__ = ["FlightObjective", "TuningProblem", "TURBULENCE_LEVELS", "INFEASIBLE", "disk_margin_fast", "staged_search",
-           "has_flight_condition", "input_limits_known", "tuning_problems", "check_tuning_extras",
+           "has_flight_condition", "input_limits_known", "tuning_problems", "check_tuning_extras", "plant_labels",
            "tuning_decay_rate"]
 
 #: The cost of an infeasible candidate (unstable or too slowly decaying sampled loop): above any
@@ -421,3 +421,13 @@ def tuning_problems(triple: DesignTriple, hz: float, objective: FlightObjective,
                               "linearise it from a catalogue aircraft (flightsmc linearize)")
         others.append(TuningProblem(other, hz, objective))
     return TuningProblem(triple, hz, objective), others
+
+
+def plant_labels(plants: Sequence[DesignTriple]) -> list[dict[str, Any]]:
+    """Where each tuning plant was linearised and the actuator lags put on it (``operating_point``
+    ``flight_point`` and ``actuator_lags_s``), for a design's ``info["flight_tuning"]["plants"]``."""
+    out = []
+    for t in plants:
+        op = t.operating_point if isinstance(t.operating_point, Mapping) else {}
+        out.append({"flight_point": op.get("flight_point"), "actuator_lags_s": dict(op.get("actuator_lags_s", {}))})
+    return out

@@ -132,6 +132,9 @@ def linearisations_at(triple: Any, points: Sequence[str], *, lags: Mapping[str, 
         plant = linearise(trim(op["aircraft"], p, fcs=op.get("fcs")), op["channel"])
         for name, tau in (lags or {}).items():
             plant = augment_engine_lag(plant, float(tau), input=name, state=f"lag_{name}")
+        if lags:
+            op_k = dict(plant.operating_point) | {"actuator_lags_s": {k: float(v) for k, v in lags.items()}}
+            plant = replace(plant, operating_point=op_k)
         plants.append(plant)
     return plants
 

@@ -262,3 +262,26 @@ def test_tuning_plants_must_be_the_same_channel_and_points_need_an_aircraft():
     bare = type(bare)(A=bare.A, B=bare.B, C=bare.C, states=bare.states, inputs=bare.inputs, outputs=bare.outputs)
     with pytest.raises(DesignError, match="tuning_points needs a triple linearised from a catalogue aircraft"):
         design_for(bare, method="observer", options={"tuning_points": ["mach=0.45,alt_ft=10000"]})
+
+
+def test_tuning_points_are_linearised_with_their_lags_and_recorded_in_the_design():
+    from flightsmc.flight.linearise import linearise
+    from flightsmc.flight.trim import trim
+    from flightsmc.scenario import design_for, linearisations_at
+
+    triple = linearise(trim("f16", "mach=0.30,alt_ft=5000"), "longitudinal_att")
+    lags = {"elevator": 0.05, "throttle": 0.5}
+    (plant,) = linearisations_at(triple, ["mach=0.45,alt_ft=10000"], lags=lags)
+    assert plant.states == triple.states + ("lag_elevator", "lag_throttle")
+    assert plant.inputs == triple.inputs and plant.outputs == triple.outputs
+    bare = linearise(trim("f16", "mach=0.45,alt_ft=10000"), "longitudinal_att")
+    # A first-order lag keeps the D.C. gain: C (-A)^-1 B of the lagged plant is the bare one's.
+    dc = lambda t: t.C @ np.linalg.solve(-t.A, t.B)  # noqa: E731
+    np.testing.assert_allclose(dc(plant), dc(bare), rtol=1e-8, atol=1e-10)
+    # The lag's pole is -1/tau on each input.
+    poles = np.sort(np.linalg.eigvals(plant.A).real)
+    for tau in lags.values():
+        assert np.min(np.abs(poles + 1.0 / tau)) < 1e-9
+    d = design_for(triple, method="static", options={"tuning_points": ["mach=0.45,alt_ft=10000"],
+                                                    "tuning_actuator_tau_s": lags, "tuning_evals": 200})
+    assert d.info["flight_tuning"]["plants"] == [{"flight_point": "mach=0.45,alt_ft=10000", "actuator_lags_s": lags}]

@@ -437,7 +437,7 @@ def _flight_tuned(triple: DesignTriple, an: Any, rf: RegularForm, opts: Observer
     triple has no flight condition or the tuning is off."""
     from dataclasses import replace
 
-    from ..flight_tuning import FlightObjective, has_flight_condition, tuning_decay_rate, tuning_problems
+    from ..flight_tuning import FlightObjective, has_flight_condition, plant_labels, tuning_decay_rate, tuning_problems
     from .observer_tuning import observer_loop, tune_observer
 
     if not opts.flight_tuning or opts.tuning_evals == 0 or (opts.K is not None and opts.K_s is not None):
@@ -471,6 +471,8 @@ def _flight_tuned(triple: DesignTriple, an: Any, rf: RegularForm, opts: Observer
     info = dict(design.info)
     info["flight_tuning"] = report | {"delta_rule": f"delta = {opts.boundary_sigmas:g} x predicted RMS of ||sigma||"
                                       if opts.delta is None else "given"}
+    if opts.tuning_plants:
+        info["flight_tuning"]["plants"] = plant_labels(opts.tuning_plants)
     return replace(design, info=info)
 
 

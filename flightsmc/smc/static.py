@@ -504,7 +504,7 @@ def _flight_tuning(triple: DesignTriple, cf: CanonicalForm, K: np.ndarray, F2: n
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict, float] | None:
     """(K, N, G_l, report, δ) refined for flight (:mod:`flightsmc.smc.static_tuning`), or None when the
     triple has no flight condition or the tuning is off."""
-    from ..flight_tuning import FlightObjective, has_flight_condition, tuning_decay_rate, tuning_problems
+    from ..flight_tuning import FlightObjective, has_flight_condition, plant_labels, tuning_decay_rate, tuning_problems
     from .static_tuning import reaching_N, static_loop, tune_static
 
     if not opts.flight_tuning or opts.tuning_evals == 0 or K.size == 0 or opts.controller_hz is None:
@@ -528,6 +528,8 @@ def _flight_tuning(triple: DesignTriple, cf: CanonicalForm, K: np.ndarray, F2: n
         s_rms = problem.signal_rms(static_loop(B, C, F, G_l, problem.T), F, np.zeros((F.shape[0], 0)))
         delta = max(opts.boundary_sigmas * s_rms, 1e-9)
         report["delta_rule"] = f"delta = {opts.boundary_sigmas:g} x predicted RMS of ||s|| ({s_rms:.4g})"
+    if opts.tuning_plants:
+        report["plants"] = plant_labels(opts.tuning_plants)
     return K_t, N, G_l, report, float(delta)
 
 
