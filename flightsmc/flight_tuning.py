@@ -377,11 +377,14 @@ def has_flight_condition(triple: DesignTriple) -> bool:
     return flight_condition(triple) is not None and input_limits_known(triple)
 
 
-def tuning_decay_rate(triple: DesignTriple) -> float:
-    """The least decay rate [1/s] a tuned loop must have: :data:`INTEGRAL_DECAY_RATE` with integral action (a
-    constant disturbance's error decays within a run), :data:`PLAIN_DECAY_RATE` otherwise."""
+def tuning_decay_rate(triple: DesignTriple, given: float | None = None) -> float:
+    """The least decay rate [1/s] a tuned loop must have: ``given`` (a design's ``decay_rate``) when set, else
+    :data:`INTEGRAL_DECAY_RATE` with integral action (a constant disturbance's error decays within a run) and
+    :data:`PLAIN_DECAY_RATE` otherwise."""
     from .integral import INTEGRAL_PREFIX
 
+    if given is not None:
+        return float(given)
     return INTEGRAL_DECAY_RATE if any(o.startswith(INTEGRAL_PREFIX) for o in triple.outputs) else PLAIN_DECAY_RATE
 
 
@@ -390,9 +393,13 @@ def _gain_db(alpha: float) -> float:
 
 
 def check_tuning_extras(opts: Any) -> None:
-    """Validate (and freeze) a design's ``tuning_restarts``, ``effectiveness`` and ``tuning_plants`` options."""
+    """Validate (and freeze) a design's ``tuning_restarts``, ``decay_rate``, ``effectiveness`` and
+    ``tuning_plants`` options."""
     if not (isinstance(opts.tuning_restarts, int) and 0 <= opts.tuning_restarts <= 20):
         raise DesignError(f"tuning_restarts must be an integer in [0, 20], got {opts.tuning_restarts!r}")
+    rate = opts.decay_rate
+    if rate is not None and not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
+        raise DesignError(f"decay_rate must be > 0 1/s or None, got {rate!r}")
     object.__setattr__(opts, "effectiveness", tuple(opts.effectiveness))
     object.__setattr__(opts, "tuning_plants", tuple(opts.tuning_plants))
     if not all(isinstance(t, DesignTriple) for t in opts.tuning_plants):

@@ -129,11 +129,16 @@ def linearisations_at(triple: Any, points: Sequence[str], *, lags: Mapping[str, 
                           f"got {points!r}")
     plants = []
     for p in points:
-        plant = linearise(trim(op["aircraft"], p, fcs=op.get("fcs")), op["channel"])
+        bare = linearise(trim(op["aircraft"], p, fcs=op.get("fcs")), op["channel"])
+        plant = bare
         for name, tau in (lags or {}).items():
             plant = augment_engine_lag(plant, float(tau), input=name, state=f"lag_{name}")
         if lags:
-            op_k = dict(plant.operating_point) | {"actuator_lags_s": {k: float(v) for k, v in lags.items()}}
+            # augment_engine_lag records its lag as the engine's; keep the channel's own record (or none).
+            op_k = {k: v for k, v in plant.operating_point.items() if k != "engine_lag"}
+            if "engine_lag" in bare.operating_point:
+                op_k["engine_lag"] = bare.operating_point["engine_lag"]
+            op_k["actuator_lags_s"] = {k: float(v) for k, v in lags.items()}
             plant = replace(plant, operating_point=op_k)
         plants.append(plant)
     return plants

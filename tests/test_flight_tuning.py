@@ -250,6 +250,8 @@ def test_tuning_plants_must_be_the_same_channel_and_points_need_an_aircraft():
         design(triple, "observer", tuning_plants=(lateral,))
     with pytest.raises(DesignError, match="decay_rate must be > 0 1/s or None"):
         design(triple, "observer", decay_rate=-0.03)
+    with pytest.raises(DesignError, match="decay_rate must be > 0 1/s or None"):
+        design(triple, "static", decay_rate=0.0)
     with pytest.raises(DesignError, match=r"tuning_restarts must be an integer in \[0, 20\]"):
         design(triple, "static", tuning_restarts=50)
     with pytest.raises(DesignError, match="tuning_plants must be DesignTriple"):
@@ -274,6 +276,8 @@ def test_tuning_points_are_linearised_with_their_lags_and_recorded_in_the_design
     (plant,) = linearisations_at(triple, ["mach=0.45,alt_ft=10000"], lags=lags)
     assert plant.states == triple.states + ("lag_elevator", "lag_throttle")
     assert plant.inputs == triple.inputs and plant.outputs == triple.outputs
+    # The lags are recorded as actuator lags, not as the channel's (absent) engine lag.
+    assert plant.operating_point["actuator_lags_s"] == lags and "engine_lag" not in plant.operating_point
     bare = linearise(trim("f16", "mach=0.45,alt_ft=10000"), "longitudinal_att")
     # A first-order lag keeps the D.C. gain: C (-A)^-1 B of the lagged plant is the bare one's.
     dc = lambda t: t.C @ np.linalg.solve(-t.A, t.B)  # noqa: E731

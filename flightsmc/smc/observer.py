@@ -160,7 +160,7 @@ class ObserverOptions:
         Acceptable RMS of each output in that turbulence (see
         :class:`~flightsmc.flight_tuning.FlightObjective`).
     tuning_evals : int
-        Cost evaluations of the flight tuning (per restart).
+        Cost evaluations of the flight tuning's two stages (each restart adds half as many).
     tuning_restarts : int
         Times the tuning's last stage is restarted from its optimum with a fresh simplex
         (:func:`~flightsmc.flight_tuning.staged_search`).
@@ -236,8 +236,6 @@ class ObserverOptions:
         if not (isinstance(self.tuning_evals, int) and 0 <= self.tuning_evals <= 100000):
             raise DesignError(f"tuning_evals must be an integer in [0, 100000], got {self.tuning_evals!r}")
         check_tuning_extras(self)
-        if self.decay_rate is not None and not (math.isfinite(self.decay_rate) and self.decay_rate > 0):
-            raise DesignError(f"decay_rate must be > 0 1/s or None, got {self.decay_rate!r}")
         if not (math.isfinite(self.boundary_sigmas) and self.boundary_sigmas > 0):
             raise DesignError(f"boundary_sigmas must be > 0, got {self.boundary_sigmas!r}")
         if self.A22s_poles is not None:
@@ -444,9 +442,9 @@ def _flight_tuned(triple: DesignTriple, an: Any, rf: RegularForm, opts: Observer
         return None
     if not has_flight_condition(triple):
         return None  # a thesis example: the region-based design stands
-    decay = opts.decay_rate if opts.decay_rate is not None else tuning_decay_rate(triple)
     objective = FlightObjective(turbulence=opts.turbulence, output_scale=opts.output_scale,
-                                complementary=opts.complementary, decay_rate=decay,
+                                complementary=opts.complementary,
+                                decay_rate=tuning_decay_rate(triple, opts.decay_rate),
                                 sensor_noise=opts.sensor_noise, effectiveness=opts.effectiveness)
     problem, others = tuning_problems(triple, opts.controller_hz, objective, opts.tuning_plants)
     M, g = first.matrices, first.gains

@@ -112,8 +112,8 @@ class StaticOptions:
     boundary_sigmas : float
         See ``delta``.
     decay_rate : float, optional
-        Least decay rate [1/s] of the tuned sampled loop; default 0.01, or 0.1 with integral action
-        (a constant disturbance's error is then gone within a run).
+        Least decay rate [1/s] of the tuned sampled loop (default
+        :func:`~flightsmc.flight_tuning.tuning_decay_rate`: 0.02 with integral action, 0.01 without).
     """
 
     region: PoleRegion | None = None
@@ -511,10 +511,10 @@ def _flight_tuning(triple: DesignTriple, cf: CanonicalForm, K: np.ndarray, F2: n
         return None
     if not has_flight_condition(triple):
         return None  # a thesis example: the region-based design stands
-    decay = opts.decay_rate if opts.decay_rate is not None else tuning_decay_rate(triple)
     problem, others = tuning_problems(triple, opts.controller_hz, FlightObjective(
-        turbulence=opts.turbulence, output_scale=opts.output_scale, decay_rate=decay,
-        complementary=opts.complementary, sensor_noise=opts.sensor_noise, effectiveness=opts.effectiveness),
+        turbulence=opts.turbulence, output_scale=opts.output_scale,
+        decay_rate=tuning_decay_rate(triple, opts.decay_rate), complementary=opts.complementary,
+        sensor_noise=opts.sensor_noise, effectiveness=opts.effectiveness),
         opts.tuning_plants)
     A, B, C = triple.A, triple.B, triple.C
     K_t, beta, gamma, report = tune_static(problem, cf, K, F2, alpha=opts.alpha, gamma0=float(reach["gamma"]) or 1.0,
