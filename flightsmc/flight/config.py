@@ -106,6 +106,12 @@ class Turbulence:
 
     ``severity`` is the probability-of-exceedance index 0–7 (3: light, 4: moderate, 6: severe);
     ``windspeed_20ft_fps`` the wind at 20 ft; ``seed`` goes to ``atmosphere/randomseed``.
+
+    JSBSim takes a seed of 0 as 1: seeds 0 and 1 give the same turbulence (measured with jsbsim 1.3.3:
+    the c172x's wind at 100 KCAS/3000 ft over 5 s is the same to the last digit; seed 2's differs).
+    Flights meant to differ need seeds other than that pair: a run of points seeded 0, 1, 2
+    (``--seed 0``) flies its first two in the same gust sequence, each scaled to its own altitude and
+    airspeed.
     """
 
     kind: str = "dryden"
