@@ -342,7 +342,8 @@ def scenario_main(spec: ScenarioSpec, doc: str, argv: Sequence[str] | None = Non
                                      formatter_class=argparse.RawDescriptionHelpFormatter, epilog=doc)
     parser.add_argument("--duration", type=float, default=spec.duration_s, help="seconds flown per run")
     parser.add_argument("--out", type=Path, default=Path("out") / spec.name, help="output directory")
-    parser.add_argument("--seed", type=int, default=0, help="turbulence seed of the first run (+1 per run; JSBSim takes 0 as 1)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="turbulence seed of the first run (+1 per run; JSBSim takes 0 as 1)")
     parser.add_argument("--points", help="flight points to fly, ';'-separated (default: the scenario's)")
     parser.add_argument("--spawn", action="store_true", help="open the first recording in the Rerun viewer")
     parser.add_argument("--controller", choices=["python", "jsbsim-xml"], default="python",

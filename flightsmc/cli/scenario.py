@@ -86,7 +86,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="pilot demand, e.g. q=doublet:0.05@2/3 or V=step:10@15 (repeatable)")
     p.add_argument("--turbulence", choices=["none", *TURBULENCE_PRESETS], default="none",
                    help="Dryden turbulence: light (severity 3, 15 ft/s), moderate (4, 30 ft/s), severe (6, 45 ft/s)")
-    p.add_argument("--seed", type=int, default=0, help="turbulence seed of the first point (+1 per point; JSBSim takes 0 as 1)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="turbulence seed of the first point (+1 per point; JSBSim takes 0 as 1)")
     p.add_argument("--actuator-gain", dest="actuator_gain", metavar="IN=G[,IN=G]",
                    help="effectiveness, unknown to the controller: the applied deviation from trim times G")
     p.add_argument("--actuator-lag", dest="actuator_lag", metavar="IN=TAU[,IN=TAU]",
