@@ -248,11 +248,13 @@ def design_scenario(spec: ScenarioSpec, *, method: str | None = None,
 
 def run_scenario(spec: ScenarioSpec, *, out: Path, duration_s: float | None = None, seed: int = 0,
                  flight_points: Sequence[str] | None = None, quiet: bool = False,
-                 controller: str = "python", method: str | None = None) -> dict[str, Any]:
+                 controller: str = "python", method: str | None = None,
+                 backlash_compensation: bool = True) -> dict[str, Any]:
     """Design and fly a scenario; write recordings, metrics and the summary into ``out``.
 
     ``controller="jsbsim-xml"`` flies the design exported as a JSBSim system; ``method`` replaces
-    the scenario's design method (its design options are kept where that method takes them).
+    the scenario's design method (its design options are kept where that method takes them);
+    ``backlash_compensation`` as :class:`~flightsmc.flight.config.FlightConfig`'s.
 
     Returns
     -------
@@ -282,7 +284,7 @@ def run_scenario(spec: ScenarioSpec, *, out: Path, duration_s: float | None = No
         + f"  ({time.perf_counter() - t0:.2f} s)")
     trims = [tp_design if point == spec.design_point else trim(ac, point) for point in points]
     base = FlightConfig(duration_s=duration, controller_hz=spec.controller_hz, commands=spec.commands,
-                        tracked=spec.tracked, turbulence=spec.turbulence)
+                        tracked=spec.tracked, turbulence=spec.turbulence, backlash_compensation=backlash_compensation)
     rows = fly_points(design, ac, trims, base, out=out, name=spec.name, seed=seed, controller=controller, say=say)
     summary = {"scenario": spec.name, "aircraft": ac.name, "channel": spec.channel,
                "design_point": spec.design_point, "method": design.method, "seed": seed, "runs": rows}
@@ -350,11 +352,14 @@ def scenario_main(spec: ScenarioSpec, doc: str, argv: Sequence[str] | None = Non
                         help="where the law runs: Python, or exported as a JSBSim system (export-jsbsim)")
     parser.add_argument("--method", choices=["auto", *method_names()], default=None,
                         help=f"design method (default: the scenario's, {spec.method!r}); e.g. lqg for the baseline")
+    parser.add_argument("--no-backlash-compensation", dest="backlash_compensation", action="store_false",
+                        help="write inputs with a catalogue backlash as they are (default: through its inverse)")
     args = parser.parse_args(argv)
     try:
         points = [p.strip() for p in args.points.split(";") if p.strip()] if args.points else None
         summary = run_scenario(spec, out=args.out, duration_s=args.duration, seed=args.seed, flight_points=points,
-                               controller=args.controller, method=args.method)
+                               controller=args.controller, method=args.method,
+                               backlash_compensation=args.backlash_compensation)
     except FlightSmcError as exc:
         print(f"{spec.name}: error: {exc}", file=sys.stderr)
         return 2

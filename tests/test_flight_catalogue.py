@@ -93,8 +93,8 @@ def test_unknown_top_level_table(tmp_path):
     ("rate_limit = 5.0", 'rate_limit = "fast"',
      "[inputs.elevator]: key 'rate_limit': expected a number, got str 'fast'"),
     ("rate_limit = 5.0", "rate_limit = 5.0\ncolour = 1",
-     "[inputs.elevator]: unknown key 'colour'; allowed keys are ['description', 'max', 'min', 'mirror', "
-     "'property', 'rate_limit', 'step', 'unit']"),
+     "[inputs.elevator]: unknown key 'colour'; allowed keys are ['backlash', 'description', 'max', 'min', "
+     "'mirror', 'property', 'rate_limit', 'step', 'unit']"),
     ('[outputs.q]\nproperty = "velocities/q-rad_sec"\nunit = "rad/s"\n', "", "[top level]: missing table 'outputs'"),
     ('model = "f16"', 'model = "f16"\ndt_s = "fast"', "[aircraft]: key 'dt_s': expected a number, got str 'fast'"),
     ('states = ["q", "theta"]', 'states = ["q", ""]',
@@ -107,6 +107,21 @@ def test_aircraft_messages_are_the_catalogue_readers(tmp_path, old, new, message
     with pytest.raises(AircraftError) as info:
         load_aircraft(path)
     assert str(info.value) == f"{path}: {message}"
+
+
+@pytest.mark.parametrize("value", ["-0.1", "1.0"])
+def test_backlash_must_be_inside_half_the_range(tmp_path, value):
+    path = _write(tmp_path, MINIMAL.replace("rate_limit = 5.0", f"rate_limit = 5.0\nbacklash = {value}"))
+    with pytest.raises(AircraftError, match=rf"\[inputs\.elevator\]: backlash={value} must be >= 0 and below half "
+                                            r"the range 2\.0 \(unit\)"):
+        load_aircraft(path)
+
+
+def test_c172x_elevator_backlash_is_the_models_hysteresis():
+    # JSBSim c172x.xml: <hysteresis_width> 0.05 </hysteresis_width> (rad) behind an aerosurface_scale of 23 deg
+    # per unit on the positive side (every trim flown has a positive pitch-trim sum).
+    assert load_aircraft("c172x").inputs["elevator"].backlash == pytest.approx(0.05 / (23 * 0.01745), rel=1e-3)
+    assert load_aircraft("f16").inputs["elevator"].backlash == 0.0
 
 
 def test_missing_field_names_file_and_key(tmp_path):

@@ -95,15 +95,18 @@ def test_observer_rho_of_eq_6_6_in_both_branches(laws, K_f, K_g_of_limit, steps)
 
 
 def test_integral_wrapper_round_trip_keeps_its_state(laws):
-    """reset() zeroes a list state; the clipped hook moves only z (the observer has no hook)."""
+    """reset() zeroes a list state; the clipped hook moves z, and the observer's x̃ by exactly T B·excess (the
+    estimate fed the applied input, ObserverSMCLaw.clipped)."""
     law = laws["observer+integral"]
     ctrl = Controller(law, T)
     step = ctrl.list_stepper()
     step([0.01, 1.0, 0.02])
-    before = list(ctrl.xc)
-    ctrl.clipped([0.1, 0.0])
-    moved = np.abs(np.array(ctrl.xc) - before) > 0
-    assert moved[:2].any() and not moved[2:].any()
+    before = np.array(ctrl.xc)
+    excess = np.array([0.1, 0.0])
+    ctrl.clipped(excess.tolist())
+    after = np.array(ctrl.xc)
+    assert np.any(after[:2] != before[:2])
+    np.testing.assert_allclose(after[2:] - before[2:], T * law.inner.B @ excess, rtol=1e-12, atol=1e-15)
     ctrl.reset()
     assert ctrl.xc == [0.0] * law.n_xc
 

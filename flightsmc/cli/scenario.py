@@ -32,7 +32,8 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     config = FlightConfig(duration_s=args.duration, controller_hz=args.controller_hz, commands=commands,
                           turbulence=Turbulence.preset(args.turbulence, seed=args.seed),
                           actuator_gain=parse_assignments(args.actuator_gain, "--actuator-gain"),
-                          actuator_tau_s=lags, cg_shift_in=args.cg_shift_in, mass_delta_lbs=args.mass_delta_lbs)
+                          actuator_tau_s=lags, cg_shift_in=args.cg_shift_in, mass_delta_lbs=args.mass_delta_lbs,
+                          backlash_compensation=args.backlash_compensation)
     out = args.out or Path("out") / f"fly-{Path(args.design).stem}"
     summary = fly_design_file(args.design, points=args.point, out=out, config=config, seed=args.seed,
                               controller=args.controller)
@@ -95,6 +96,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--cg-shift-in", dest="cg_shift_in", type=float, default=0.0, help="CG shift aft [in]")
     p.add_argument("--mass-delta-lbs", dest="mass_delta_lbs", type=float, default=0.0,
                    help="weight change [lbs] (through the fuel on board)")
+    p.add_argument("--no-backlash-compensation", dest="backlash_compensation", action="store_false",
+                   help="write inputs with a catalogue backlash as they are (default: through its inverse)")
     p.add_argument("--out", type=Path, default=None, help="output directory (default out/fly-<design>)")
     p.add_argument("--spawn", action="store_true", help="open the first recording in the Rerun viewer")
     p.set_defaults(func=_cmd_fly)

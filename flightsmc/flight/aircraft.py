@@ -43,6 +43,9 @@ Schema (``*`` marks required keys)::
     rate_limit*     rate limit, unit/s
     step            linearisation step, unit (default 1e-3 of the range)
     mirror          more properties written with the same value (e.g. the second throttle)
+    backlash        width of the hysteresis between this command and its surface, in unit (default 0):
+                    after a reversal the surface stays put until the command has moved this far back;
+                    the flight runners compensate it (:class:`~flightsmc.flight.backlash.BacklashInverse`)
     description
 
     [outputs.<name>]
@@ -142,6 +145,7 @@ class InputSpec:
     step: float
     mirror: tuple[str, ...] = ()
     description: str = ""
+    backlash: float = 0.0
 
     @property
     def properties(self) -> tuple[str, ...]:
@@ -397,10 +401,13 @@ def _input(name: str, t: _Table) -> InputSpec:
     step = t.get("step", float, 1e-3 * (hi - lo))
     if step <= 0:
         t.fail(f"step={step} must be positive")
+    backlash = t.get("backlash", float, 0.0)
+    if not 0.0 <= backlash < 0.5 * (hi - lo):
+        t.fail(f"backlash={backlash} must be >= 0 and below half the range {hi - lo} (unit)")
     spec = InputSpec(
         name=name, property=t.get("property", str), unit=t.get("unit", str), min=lo, max=hi,
         rate_limit=rate, step=step, mirror=t.strings("mirror", ()),
-        description=t.get("description", str, ""),
+        description=t.get("description", str, ""), backlash=backlash,
     )
     t.done()
     return spec

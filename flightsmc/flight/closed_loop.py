@@ -2,7 +2,8 @@
 
 The controller runs at its own rate with zero-order hold (JSBSim keeps its own dt) in deviation
 coordinates about the trim the aircraft is flown from: it reads y - y0 and writes u0 + u, with u
-clipped to each input's limits and rate limits. Pilot commands are followed through an ideal model
+clipped to each input's limits and rate limits (and, where the catalogue gives an input a backlash, written
+through its inverse, :mod:`flightsmc.flight.backlash`). Pilot commands are followed through an ideal model
 (model following of the output error, thesis §7.3.1, :mod:`flightsmc.ideal_model`):
 u = L_x x_m + L_r r - u_e, with u_e the design's law on e_y = y_m - (y - y0).
 
@@ -29,6 +30,7 @@ from ..safe_io import controller_frames
 from ..smc.laws import Controller
 from ..smcdesign import SMCDesign
 from .aircraft import Aircraft, load_aircraft
+from .backlash import BacklashInverse
 from .bookkeeping import FLIGHT_PROPERTIES, RECORDED_FLIGHT_DATA, FlightRun, RunBook, euler_to_quaternion
 from .config import TURBULENCE_PRESETS, Command, FlightConfig, FlightSetup, Gust, Turbulence
 from .fdm import Session, trimmed_session
@@ -161,6 +163,16 @@ def prepare_flight(design: SMCDesign, trim_point: TrimPoint, cfg: FlightConfig, 
     )
 
 
+def backlash_inverses(triple: Any, ac: Aircraft, cfg: FlightConfig, u0: np.ndarray
+                      ) -> list[tuple[int, BacklashInverse]]:
+    """(index, inverse) of each flown input whose catalogue entry has a ``backlash``, starting at trim
+    (none when ``cfg.backlash_compensation`` is off)."""
+    if not cfg.backlash_compensation:
+        return []
+    return [(j, BacklashInverse(ac.inputs[n].backlash, float(u0[j])))
+            for j, n in enumerate(triple.inputs) if ac.inputs[n].backlash > 0]
+
+
 def divergence_reason(cfg: FlightConfig, *, nan: bool, alpha: float, nz: float, agl: float) -> str:
     """Why a run ends early: NaN outputs, α or load factor out of range, or ground contact."""
     if nan:
@@ -260,6 +272,7 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
     effectiveness = [float(cfg.actuator_gain.get(n, 1.0)) for n in triple.inputs]
     weakened = any(g != 1.0 for g in effectiveness)
     actuator = u0.tolist()
+    inverses = backlash_inverses(triple, ac, cfg, u0)
     node = s.node
     output_getters = [node(ac.outputs[n].property).get_double_value for n in triple.outputs]
     input_setters = [[node(p).set_double_value for p in ac.inputs[n].properties] for n in triple.inputs]
@@ -329,6 +342,10 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
             applied = actuator
         if weakened:
             applied = [b + g * (a - b) for a, g, b in zip(applied, effectiveness, u0_list, strict=True)]
+        if inverses:
+            applied = list(applied)
+            for j, inverse in inverses:
+                applied[j] = inverse.command(applied[j])
         for setters, value in zip(input_setters, applied, strict=True):
             for set_value in setters:
                 set_value(value)

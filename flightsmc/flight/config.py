@@ -213,6 +213,11 @@ class FlightConfig:
         (:class:`ComplementaryAirspeed`): the air data below ω_c, the inertial speed above, so gusts
         are not chased. ``None``: the design's own choice (``info["complementary"]``); ``{}``: none.
         The recorded and scored outputs stay the air data.
+    backlash_compensation : bool
+        Command each input with a catalogue ``backlash`` through its inverse
+        (:class:`~flightsmc.flight.backlash.BacklashInverse`), so that its surface goes where the law
+        (after any simulated lag and effectiveness) puts it; ``False`` writes the command as it is. The
+        recorded inputs are the surface positions asked for, before the inverse.
     """
 
     duration_s: float = 30.0
@@ -237,6 +242,7 @@ class FlightConfig:
     cg_shift_in: float = 0.0
     command_lag_s: float = 0.1
     complementary: Mapping[str, float] | None = None
+    backlash_compensation: bool = True
 
 
 @dataclass(frozen=True)

@@ -114,8 +114,9 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
     Raises
     ------
     SimulationError
-        As :func:`fly`; also for sensor noise, bias or actuator lag, which the exported system
-        does not model.
+        As :func:`fly`; also for sensor noise, bias, actuator lag or effectiveness, which the exported
+        system does not model, and for an input with a catalogue backlash unless
+        ``backlash_compensation`` is off (the exported system does not compensate it).
     """
     cfg = config or FlightConfig()
     ac = load_aircraft(aircraft if aircraft is not None else trim_point.aircraft)
@@ -129,6 +130,12 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
         if any(float(v) != none for v in mapping.values()):
             raise SimulationError(f"{what} is not modelled by the exported JSBSim system; fly with the Python "
                                   "controller (--controller python)")
+    backlashed = [n for n in triple.inputs if ac.inputs[n].backlash > 0]
+    if cfg.backlash_compensation and backlashed:
+        raise SimulationError(f"the exported JSBSim system does not compensate the backlash of {backlashed} "
+                              f"(aircraft {ac.name!r}); fly with the Python controller (--controller python), "
+                              "or turn the compensation off (backlash_compensation=False, --no-backlash-compensation) "
+                              "to fly the backlash as it is")
     setup = prepare_flight(design, trim_point, cfg, ac, ideal_model)
     dt = trim_point.dt_s
     u0, y0, model = setup.u0, setup.y0, setup.model

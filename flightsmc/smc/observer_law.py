@@ -112,6 +112,22 @@ class ObserverSMCLaw:
         u, nu, ey, _ = self._evaluate(y, xc)
         return self.A @ xc + self.B @ u + self.L @ ey - self.K @ nu
 
+    def clipped(self, xc: np.ndarray, excess: np.ndarray, dt: float) -> np.ndarray:
+        """x̃ as if eq. 6.14a had integrated the applied input over the period: x̃ + T B·excess.
+
+        The compensator models the plant with the u it computed; when a limit keeps ``excess``
+        (demanded minus applied) from the aircraft, the error system received u + excess (the law's
+        u enters the plant with a minus, eq. 7.4), and an estimate fed the unapplied part winds up:
+        on the c172x's (q, V, θ) channel, with the throttle on its stop, the estimate ran away and the
+        aircraft flew into the ground in light turbulence. S x̃ then leaves 0 by T SB·excess and the
+        control of eq. 6.22 returns it at the reaching rate α/2.
+        """
+        return np.asarray(xc, dtype=float) + dt * (self.B @ np.asarray(excess, dtype=float))
+
+    def clipped_stage(self, prog: Program, x: Sequence[Expr], excess: Sequence[Expr], dt: float) -> list[Expr]:
+        """:meth:`clipped` as a straight-line program."""
+        return prog.affine("clip_x", [(np.eye(self.n_xc), x), (dt * self.B, excess)])
+
     def stage(self, prog: Program, y: Sequence[Expr], x: Sequence[Expr], tag: str, *,
               control: bool = True) -> tuple[list[Expr], list[Expr], list[Expr]]:
         """The law as a straight-line program (:mod:`flightsmc.straight_line`): (u, s, x̃') at (y, x̃).
