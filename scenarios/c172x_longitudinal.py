@@ -10,11 +10,15 @@ with the engine's identified 1.4 s lag on the throttle (at 120 KCAS the throttle
 below full power), the search restarted once from its optimum: a pitch-attitude doublet (2.3 deg) then an airspeed step
 (5 ft/s), tracked through an LQR ideal model (§7.3.1), the controller at 60 Hz against JSBSim's 120 Hz.
 
-The c172x's elevator actuator has a 0.05 rad hysteresis (about 0.11 of the command range), which no
-linear model holds: pitch-attitude tracking errors of a few hundredths of a radian remain in calm air,
-and the LQG baseline limit-cycles on the elevator's rate limit at 100 and 120 KCAS. The channel with
-the identified engine lag (``longitudinal_att_engine``, tau = 1.4 s) models the airspeed better but its
-designs have diverged here: see the issue notes.
+The c172x's elevator actuator has a 0.05 rad hysteresis (0.1246 of the normalised command), which no
+linear model holds; the runner writes the elevator through its inverse (the catalogue's ``backlash``,
+:mod:`flightsmc.flight.backlash`), for the SMC and the LQG alike. Without it (``--no-backlash-compensation``)
+pitch-attitude errors of 0.014-0.019 rad remained in calm air; with it 0.003-0.007. The LQG baseline still
+limit-cycles on the elevator's rate limit at 100 and 120 KCAS in turbulence. At 120 KCAS the aircraft is
+4 kt below its full-power level speed at 3000 ft (it does not trim at 125 KCAS), and the airspeed step with
+the gusts takes the throttle to its stop: the point is where the airspeed loop runs out of authority.
+The channel with the identified engine lag (``longitudinal_att_engine``, tau = 1.4 s) models the airspeed
+better but its designs have diverged here: see the issue notes.
 
     python scenarios/c172x_longitudinal.py --out out/c172x_longitudinal [--duration 60] [--seed 0] [--spawn]
 """
