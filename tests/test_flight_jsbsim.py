@@ -348,29 +348,27 @@ def test_cli_envelope_4x3(tmp_path, capsys):
     assert len(list(tmp_path.glob("*.json"))) == 12 - len(failed)
 
 
-def _gusts(seed: int, steps: int = 600) -> np.ndarray:
-    """The north wind of 5 s of the c172x at 100 KCAS/3000 ft in light turbulence seeded ``seed``."""
+def _gusts(trim_point, seed: int, steps: int = 600) -> np.ndarray:
+    """The north wind of 5 s from ``trim_point`` in light turbulence seeded ``seed``."""
     from flightsmc.flight.config import Turbulence
 
-    fdm = jsbsim.FGFDMExec(None)
-    fdm.set_debug_level(0)
-    with captured_output():
-        fdm.load_model("c172x")
-    fdm["ic/h-sl-ft"], fdm["ic/vc-kts"] = 3000.0, 100.0
+    s = trimmed_session(trim_point)
     for name, value in Turbulence.preset("light", seed=seed).properties().items():
-        fdm[name] = value
-    fdm.run_ic()
+        s.fdm[name] = value
     out = []
     for _ in range(steps):
-        fdm.run()
-        out.append(fdm["atmosphere/total-wind-north-fps"])
+        s.fdm.run()
+        out.append(s.get("atmosphere/total-wind-north-fps"))
     return np.array(out)
 
 
 def test_turbulence_seeds_0_and_1_are_the_same_in_jsbsim():
     """What the Turbulence docstring says: JSBSim takes a seed of 0 as 1, so flights meant to differ
     need seeds other than that pair; 2 gives another gust sequence."""
-    g0, g1, g2 = _gusts(0), _gusts(1), _gusts(2)
+    from flightsmc.flight.trim import trim
+
+    tp = trim("c172x", "vc_kts=100,alt_ft=3000")
+    g0, g1, g2 = (_gusts(tp, seed) for seed in (0, 1, 2))
     assert np.std(g0) > 0.1  # there is turbulence to compare (ft/s)
     np.testing.assert_array_equal(g0, g1)
     assert np.max(np.abs(g2 - g0)) > 1.0

@@ -117,10 +117,11 @@ class ObserverSMCLaw:
 
         The compensator models the plant with the u it computed; when a limit keeps ``excess``
         (demanded minus applied) from the aircraft, the error system received u + excess (the law's
-        u enters the plant with a minus, eq. 7.4), and an estimate fed the unapplied part winds up:
-        on the c172x's (q, V, θ) channel, with the throttle on its stop, the estimate ran away and the
-        aircraft flew into the ground in light turbulence. S x̃ then leaves 0 by T SB·excess and the
-        control of eq. 6.22 returns it at the reaching rate α/2.
+        u enters the plant with a minus, eq. 7.4), and an estimate fed the unapplied part drifts from the
+        plant for as long as the input stays clipped (the LQG's estimator is fed the applied input for
+        the same reason, :meth:`flightsmc.baseline.LQGLaw.clipped`). S x̃ then leaves 0 by T SB·excess
+        and the control of eq. 6.22 returns it at the reaching rate α/2. First order in T (Euler), as the
+        integrators' back-calculation of :class:`~flightsmc.integral.IntegralLaw`.
         """
         return np.asarray(xc, dtype=float) + dt * (self.B @ np.asarray(excess, dtype=float))
 
