@@ -10,8 +10,9 @@ output y only when x has moved more than w/2 away from y:
     y             otherwise (held)
 
 A controller whose command reverses by less than w moves nothing, and no linear model holds that:
-the c172x's elevator (w = 0.05 rad, about 0.125 of its normalised command) left its pitch attitude
-hunting by 0.01-0.02 rad in calm air under every design, and the LQG limit-cycled on it.
+the c172x's elevator (w = 0.05 rad, 0.1246 of its normalised command) left its pitch attitude hunting
+by 0.014-0.019 rad RMS in calm air under the static SMC (0.003-0.007 through the inverse), and the LQG's
+elevator on its rate limit for 91 % of the steps at 100 KCAS in calm air (0.6 % through the inverse).
 
 The inverse puts the surface where the runner wants it: it commands x = d + (w/2) σ, with σ the sign of
 the desired position d's last move (0 until it first moves, from trim, where the surface and its
