@@ -118,3 +118,25 @@ def test_the_exported_system_refuses_a_backlash_it_does_not_compensate(c172x):
         fly_jsbsim_xml(smc, tp, FlightConfig(duration_s=1.0))
     run = fly_jsbsim_xml(smc, tp, FlightConfig(duration_s=1.0, backlash_compensation=False))
     assert run.stable
+
+
+@pytest.mark.jsbsim
+@pytest.mark.slow
+def test_fly_cli_takes_the_compensation_off(c172x, tmp_path, capsys):
+    """``flightsmc fly --no-backlash-compensation`` flies the backlash as it is: in calm air with the
+    scenario's commands the pitch-attitude error is then several times larger (as the flight test above)."""
+    import json
+
+    from flightsmc.cli import main as cli_main
+
+    spec, _, smc = c172x
+    smc.save(tmp_path / "design.json")
+    rms = {}
+    for flag in ([], ["--no-backlash-compensation"]):
+        out = tmp_path / ("off" if flag else "on")
+        argv = ["fly", str(tmp_path / "design.json"), "--duration", "20", "--command", "theta=doublet:0.04@2/3",
+                "--command", "V=step:5@15",
+                "--out", str(out), *flag]
+        assert cli_main(argv) == 0
+        rms[bool(flag)] = json.loads((out / "summary.json").read_text())["runs"][0]["tracking_rms"]["theta"]
+    assert rms[True] > 3 * rms[False], rms
