@@ -33,6 +33,24 @@ def test_command_parse_refuses_with_one_line(text, match):
         Command.parse(text)
 
 
+def test_a_lone_attitude_command_is_padded_with_an_output_the_model_can_hold():
+    """(q, V, θ) with a θ doublet alone: the ideal model tracks (θ, V). Padding with q, the first other output,
+    asked for a steady pitch rate under a held attitude (a singular steady-state gain, which `flightsmc fly`
+    used to refuse); a q command alone keeps (q, V), and without commands the first outputs are kept."""
+    from pathlib import Path
+
+    from flightsmc.flight.closed_loop import tracked_outputs
+    from flightsmc.triple import load_triple
+
+    triple = load_triple(Path(__file__).parent / "data" / "f16_longitudinal_att_M030_5000_cli.json")
+    assert triple.outputs == ("q", "V", "theta")
+    on = lambda *texts: FlightConfig(commands=tuple(Command.parse(t) for t in texts))  # noqa: E731
+    assert tracked_outputs(triple, on("theta=doublet:0.05@2/3")) == ("theta", "V")
+    assert tracked_outputs(triple, on("q=doublet:0.05@2/3")) == ("q", "V")
+    assert tracked_outputs(triple, on()) == ("q", "V")
+    assert tracked_outputs(triple, replace(on("theta=doublet:0.05@2/3"), tracked=("theta", "q"))) == ("theta", "q")
+
+
 def test_turbulence_presets():
     assert Turbulence.preset("none") is None
     light = Turbulence.preset("light", seed=4)

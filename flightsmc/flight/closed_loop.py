@@ -17,6 +17,7 @@ exported JSBSim system (:mod:`flightsmc.flight.jsbsim_runner`). This module re-e
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from operator import add, mul, sub
@@ -24,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import SimulationError
+from ..errors import DesignError, SimulationError
 from ..ideal_model import IdealModel, lqr_ideal_model
 from ..safe_io import controller_frames
 from ..smc.laws import Controller
@@ -58,6 +59,11 @@ def tracked_outputs(triple: Any, config: FlightConfig) -> tuple[str, ...]:
     """The outputs the ideal model tracks on ``triple``: ``config.tracked``, or the commanded outputs
     padded with the triple's other outputs up to m.
 
+    The padding is the first set of other outputs, in the triple's order, that the ideal model can hold
+    at a constant demand (:func:`~flightsmc.ideal_model.lqr_ideal_model` builds): a pitch-attitude
+    command alone on (q, V, θ) is padded with V, not with q, whose steady state θ fixes at 0. Without
+    commands (no ideal model) it is the first outputs.
+
     Raises
     ------
     SimulationError
@@ -65,18 +71,24 @@ def tracked_outputs(triple: Any, config: FlightConfig) -> tuple[str, ...]:
     """
     if config.tracked is not None:
         return tuple(config.tracked)
-    commanded = []
+    commanded: list[str] = []
     for c in config.commands:
         if c.output not in triple.outputs:
             raise SimulationError(f"command on {c.output!r}: the design's outputs are {list(triple.outputs)}")
         if c.output not in commanded:
             commanded.append(c.output)
-    for name in triple.outputs:
-        if len(commanded) >= triple.m:
-            break
-        if name not in commanded:
-            commanded.append(name)
-    return tuple(commanded)
+    others = [name for name in triple.outputs if name not in commanded]
+    need = min(max(triple.m - len(commanded), 0), len(others))
+    first = tuple(commanded) + tuple(others[:need])
+    if not config.commands or need == 0:
+        return first
+    for pad in itertools.combinations(others, need):
+        try:
+            lqr_ideal_model(triple, (*commanded, *pad))
+        except DesignError:
+            continue
+        return (*commanded, *pad)
+    return first  # none holds: the ideal model's own error says why
 
 
 def ideal_trajectory(model: IdealModel | None, commands: Sequence[Command], T: float, n_steps: int, p: int,
