@@ -45,7 +45,8 @@ Schema (``*`` marks required keys)::
     mirror          more properties written with the same value (e.g. the second throttle)
     backlash        width of the hysteresis between this command and its surface, in unit (default 0):
                     after a reversal the surface stays put until the command has moved this far back;
-                    the flight runners compensate it (:class:`~flightsmc.flight.backlash.BacklashInverse`)
+                    the Python flight runner writes the input through its inverse
+                    (:class:`~flightsmc.flight.backlash.BacklashInverse`); the JSBSim-XML runner refuses it
     description
 
     [outputs.<name>]
