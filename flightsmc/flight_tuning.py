@@ -407,18 +407,25 @@ def check_tuning_extras(opts: Any) -> None:
                           f"{[type(t).__name__ for t in opts.tuning_plants]}")
 
 
-def tuning_problems(triple: DesignTriple, hz: float, objective: FlightObjective,
-                    plants: Sequence[DesignTriple] = ()) -> tuple[TuningProblem, list[TuningProblem]]:
-    """The tuning problem of the design triple and one per other plant of the same channel (the same inputs
-    and outputs; states may add actuator lags), each with its flight condition.
+def tuning_problems(triple: DesignTriple, opts: Any) -> tuple[TuningProblem, list[TuningProblem]]:
+    """The tuning problem of the design triple and one per ``opts.tuning_plants`` (the same channel: the same
+    inputs and outputs; states may add actuator lags; each with its flight condition), at
+    ``opts.controller_hz`` with the objective a tuned design's options give (``turbulence``,
+    ``output_scale``, ``complementary``, ``decay_rate`` through :func:`tuning_decay_rate`, ``sensor_noise``,
+    ``effectiveness``).
 
     Raises
     ------
     DesignError
         If a plant's inputs or outputs are not the triple's, or it has no flight condition.
     """
+    objective = FlightObjective(turbulence=opts.turbulence, output_scale=opts.output_scale,
+                                complementary=opts.complementary,
+                                decay_rate=tuning_decay_rate(triple, opts.decay_rate),
+                                sensor_noise=opts.sensor_noise, effectiveness=opts.effectiveness)
+    hz = opts.controller_hz
     others = []
-    for other in plants:
+    for other in opts.tuning_plants:
         for what in ("inputs", "outputs"):
             if getattr(other, what) != getattr(triple, what):
                 raise DesignError(f"tuning_plants: a plant's {what} {list(getattr(other, what))} are not the design "

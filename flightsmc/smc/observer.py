@@ -435,18 +435,14 @@ def _flight_tuned(triple: DesignTriple, an: Any, rf: RegularForm, opts: Observer
     triple has no flight condition or the tuning is off."""
     from dataclasses import replace
 
-    from ..flight_tuning import FlightObjective, has_flight_condition, plant_labels, tuning_decay_rate, tuning_problems
+    from ..flight_tuning import has_flight_condition, plant_labels, tuning_problems
     from .observer_tuning import observer_loop, tune_observer
 
     if not opts.flight_tuning or opts.tuning_evals == 0 or (opts.K is not None and opts.K_s is not None):
         return None
     if not has_flight_condition(triple):
         return None  # a thesis example: the region-based design stands
-    objective = FlightObjective(turbulence=opts.turbulence, output_scale=opts.output_scale,
-                                complementary=opts.complementary,
-                                decay_rate=tuning_decay_rate(triple, opts.decay_rate),
-                                sensor_noise=opts.sensor_noise, effectiveness=opts.effectiveness)
-    problem, others = tuning_problems(triple, opts.controller_hz, objective, opts.tuning_plants)
+    problem, others = tuning_problems(triple, opts)
     M, g = first.matrices, first.gains
     region = PoleRegion(**first.info["region"])
     obs_region = PoleRegion(**first.info["observer_region"])

@@ -504,18 +504,14 @@ def _flight_tuning(triple: DesignTriple, cf: CanonicalForm, K: np.ndarray, F2: n
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict, float] | None:
     """(K, N, G_l, report, δ) refined for flight (:mod:`flightsmc.smc.static_tuning`), or None when the
     triple has no flight condition or the tuning is off."""
-    from ..flight_tuning import FlightObjective, has_flight_condition, plant_labels, tuning_decay_rate, tuning_problems
+    from ..flight_tuning import has_flight_condition, plant_labels, tuning_problems
     from .static_tuning import reaching_N, static_loop, tune_static
 
     if not opts.flight_tuning or opts.tuning_evals == 0 or K.size == 0 or opts.controller_hz is None:
         return None
     if not has_flight_condition(triple):
         return None  # a thesis example: the region-based design stands
-    problem, others = tuning_problems(triple, opts.controller_hz, FlightObjective(
-        turbulence=opts.turbulence, output_scale=opts.output_scale,
-        decay_rate=tuning_decay_rate(triple, opts.decay_rate), complementary=opts.complementary,
-        sensor_noise=opts.sensor_noise, effectiveness=opts.effectiveness),
-        opts.tuning_plants)
+    problem, others = tuning_problems(triple, opts)
     A, B, C = triple.A, triple.B, triple.C
     K_t, beta, gamma, report = tune_static(problem, cf, K, F2, alpha=opts.alpha, gamma0=float(reach["gamma"]) or 1.0,
                                            beta0=float(reach["beta"]), region=region, max_pole=opts.max_pole,
