@@ -41,8 +41,10 @@ Design procedure:
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -52,6 +54,8 @@ from ..analysis import analyze, complex_pairs, is_controllable, is_observable, r
 from ..canonical import CanonicalForm, canonical_form
 from ..defaults import DEFAULT_MAX_POLE
 from ..errors import DesignError, RegionError, StructureError
+from ..flight_tuning import check_tuning_extras
+from ..ideal_model import unit_scale
 from ..robust import (
     DEFAULT_REGION,
     PoleRegion,
@@ -65,12 +69,13 @@ from ..smcdesign import SMCDesign
 from ..straight_line import Expr, Program
 from ..triple import DesignTriple
 from .laws import StaticSMCLaw, check_matched_bound, reaching_k
-from .static import StaticOptions, closed_loop_matrix, design_N
+from .static import StaticOptions, closed_loop_matrix, design_N, reachability_matrix, reaching_obstruction
 
 __all__ = [
     "CompensatorOptions",
     "CompensatorSMCLaw",
     "minimal_order",
+    "split_gain",
     "augmented_working_triple",
     "augmented_plant",
     "reduced_matrix",
@@ -101,12 +106,20 @@ class CompensatorOptions:
         ``None``: the same region as ``region``.
     controller_hz : float or None
         As in :class:`~flightsmc.smc.static.StaticOptions`: the rate the N search holds the sampled loop at
-        (``None``: continuous time, no sampled constraint).
+        and the flight tuning is made at (``None``: continuous time, no sampled constraint, no flight tuning).
+    flight_tuning : bool
+        Refine K̂1, the free blocks K2, K_c2, β and one reaching rate per channel for flight
+        (:mod:`flightsmc.smc.compensator_tuning`) when the triple has a flight condition.
+    turbulence, output_scale, tuning_evals, tuning_restarts, effectiveness, tuning_plants, complementary, \
+sensor_noise, boundary_sigmas, decay_rate
+        As in :class:`~flightsmc.smc.static.StaticOptions` (``delta`` None: ``boundary_sigmas`` times the
+        predicted RMS of ‖s‖ in the design turbulence after flight tuning, else 0.01), except that
+        ``sensor_noise`` None charges the law for :func:`default_sensor_noise`.
     """
 
     region: PoleRegion | None = None
     alpha: float = 0.0
-    delta: float = 0.01
+    delta: float | None = None
     K_f: float = 1e-3
     K_g: float = 1e-3
     K_a: float = 1e-3
@@ -116,12 +129,27 @@ class CompensatorOptions:
     order: int | None = None
     compensator_region: PoleRegion | None = None
     controller_hz: float | None = DEFAULT_CONTROLLER_HZ
+    flight_tuning: bool = True
+    turbulence: str = "light"
+    output_scale: Any = field(default=None, compare=False)
+    tuning_evals: int = 1500
+    tuning_restarts: int = 0
+    effectiveness: tuple[float, ...] = (1.0, 0.6)
+    tuning_plants: tuple[DesignTriple, ...] = field(default=(), compare=False)
+    boundary_sigmas: float = 3.0
+    complementary: Any = field(default=None, compare=False)
+    sensor_noise: Any = field(default=None, compare=False)
+    decay_rate: float | None = None
 
     def __post_init__(self) -> None:
         # The shared options are validated by StaticOptions (same names, same messages).
         StaticOptions(region=self.region, alpha=self.alpha, delta=self.delta, K_f=self.K_f,
                       K_g=self.K_g, K_a=self.K_a, rho_N=self.rho_N, max_pole=self.max_pole,
-                      seed=self.seed, controller_hz=self.controller_hz)
+                      seed=self.seed, controller_hz=self.controller_hz, turbulence=self.turbulence,
+                      tuning_evals=self.tuning_evals, tuning_restarts=self.tuning_restarts,
+                      effectiveness=self.effectiveness, tuning_plants=self.tuning_plants,
+                      decay_rate=self.decay_rate)
+        check_tuning_extras(self)
         if self.order is not None and (isinstance(self.order, bool) or not isinstance(self.order, (int, np.integer))
                                        or self.order < 0):
             raise DesignError(f"order (compensator order q) must be an integer >= 0 or None, got {self.order!r}")
@@ -172,7 +200,7 @@ def reduced_matrix(cf: CanonicalForm, K: np.ndarray, K_c: np.ndarray, D1_tilde: 
     return np.block([[cf.A11 - cf.A12 @ K @ cf.C1, -cf.A12 @ K_c], [D1_tilde @ cf.C1, H1_tilde]])
 
 
-def _split(K_hat: np.ndarray, mp: int, pm: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def split_gain(K_hat: np.ndarray, mp: int, pm: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """K̂1 = [K1 K_c1; D̃1 H̃1] of eq. 5.13 into (K1, K_c1, D̃1, H̃1)."""
     return K_hat[:mp, :pm], K_hat[:mp, pm:], K_hat[mp:, :pm], K_hat[mp:, pm:]
 
@@ -208,7 +236,7 @@ def _polish(cf: CanonicalForm, starts: list[np.ndarray], q: int, region: PoleReg
         return K_hat, K2, Kc2
 
     def full(K_hat: np.ndarray, K2: np.ndarray, Kc2: np.ndarray) -> np.ndarray:
-        K1, Kc1, D1t, H1t = _split(K_hat, mp, pm)
+        K1, Kc1, D1t, H1t = split_gain(K_hat, mp, pm)
         return reduced_matrix(cf, cf.T_m @ np.vstack([K1, K2]), cf.T_m @ np.vstack([Kc1, Kc2]), D1t, H1t)
 
     scale = max(max(float(np.linalg.norm(s)) for s in starts), 1.0)
@@ -240,8 +268,9 @@ def _polish(cf: CanonicalForm, starts: list[np.ndarray], q: int, region: PoleReg
     return unpack(best_v)
 
 
-def _static_embedding(cf: CanonicalForm, q: int, region: PoleRegion, seed: int) -> np.ndarray | None:
-    """K̂1 = [K1 0; 0 H̃1] from the static working-triple placement, when Kimura–Davison holds.
+def _static_embedding(cf: CanonicalForm, q: int, region: PoleRegion, seed: int,
+                      K1: np.ndarray | None = None) -> np.ndarray | None:
+    """K̂1 = [K1 0; 0 H̃1] from the static working-triple placement (or the given K1), when Kimura–Davison holds.
 
     Then Ã11ᵈ = blkdiag(Ã11 - B̃1 K1 C̃1, H̃1): a start that is never less normal than the static
     design, so the compensator design does not lose to it (thesis §5.5.2 expects it to win).
@@ -249,10 +278,11 @@ def _static_embedding(cf: CanonicalForm, q: int, region: PoleRegion, seed: int) 
     A11t, B1t, C1t = cf.working_triple
     if not cf.kimura_davison or A11t.shape[0] == 0 or B1t.shape[1] == 0:
         return None
-    try:
-        K1 = np.array(place_output_feedback(A11t, B1t, C1t, region, seed=seed).K)
-    except RegionError:
-        return None
+    if K1 is None:
+        try:
+            K1 = np.array(place_output_feedback(A11t, B1t, C1t, region, seed=seed).K)
+        except RegionError:
+            return None
     lo = region.re_max * 1.5
     if region.abs_max is not None:
         lo = max(lo, -0.9 * region.abs_max)
@@ -328,19 +358,27 @@ def _lemma_5_1(A1h: np.ndarray, B1h: np.ndarray, C1h: np.ndarray) -> dict[str, b
 
 
 def _realise(cf: CanonicalForm, triple: DesignTriple, q: int, K_hat: np.ndarray, K2: np.ndarray,
-             Kc2: np.ndarray, opts: CompensatorOptions, comp_region: PoleRegion) -> dict[str, object]:
-    """Steps 4-6 for one gain K̂1: D2, H, D (5.11, 5.8), F, F_c (4.31, 5.15), N (5.20), checks."""
+             Kc2: np.ndarray, opts: CompensatorOptions, comp_region: PoleRegion, *,
+             tuned: Mapping[str, Any] | None = None) -> dict[str, object]:
+    """Steps 4-6 for one gain K̂1: D2, H, D (5.11, 5.8), F, F_c (4.31, 5.15), N (5.20), checks.
+
+    ``tuned`` (the flight tuning's ``D2``, ``beta``, ``gamma``) takes D2 and N = W⁺(βW + diag(γ)F̃C̃)C̃⁺
+    (:mod:`flightsmc.smc.compensator_tuning`) instead of steps 4 and 6's choices."""
+    from .compensator_tuning import compensator_gains
+
     A, B, C = triple.A, triple.B, triple.C
     m, p, mp = cf.m, cf.p, cf.m_prime
-    K1, Kc1, D1t, H1t = _split(K_hat, mp, p - m)
-    K = cf.T_m @ np.vstack([K1, K2])
-    K_c = cf.T_m @ np.vstack([Kc1, Kc2])
-    D2, D2_how = _choose_D2(cf, H1t, Kc1, comp_region, opts.seed)
-    H = H1t + D2 @ K_c
+    K1, Kc1, D1t, H1t = split_gain(K_hat, mp, p - m)
+    if tuned is None:
+        D2, D2_how = _choose_D2(cf, H1t, Kc1, comp_region, opts.seed)
+    else:
+        D2, D2_how = np.asarray(tuned["D2"]), str(tuned["D2_how"])
+    g = compensator_gains(A, B, C, cf, K_hat, K2, Kc2, D2, beta=0.0 if tuned is None else float(tuned["beta"]),
+                          gamma=np.zeros(m) if tuned is None else np.asarray(tuned["gamma"]), alpha=opts.alpha,
+                          F2=None if tuned is None else tuned["F2"])
+    K, K_c, H, D, F = g.K, g.K_c, g.H, g.D, g.F
     D1 = D1t + D2 @ K
-    D = np.hstack([D1, D2]) @ cf.T_o.T
-    F = cf.F(K)
-    F_c = K_c.copy()
+    F_c = g.F_t[:, :q].copy()
     # The sliding motion from its definition (5.10) and from the working triple (5.12).
     A11d = np.block([[cf.A11 - cf.A12 @ K @ cf.C1, -cf.A12 @ K_c],
                      [(D1 - D2 @ K) @ cf.C1, H - D2 @ K_c]])
@@ -349,18 +387,26 @@ def _realise(cf: CanonicalForm, triple: DesignTriple, q: int, K_hat: np.ndarray,
     poles = np.linalg.eigvals(A11d)
     if not np.all(poles.real < 0):
         raise DesignError(f"internal check failed: augmented sliding motion not stable (poles {poles})")
-    At, Bt, Ct = augmented_plant(A, B, C, H, D)
-    Ft = np.hstack([F_c, F])
+    At, Bt, Ct = g.A_t, g.B_t, g.C_t
+    Ft = g.F_t
     FC_norm = float(np.linalg.norm(Ft @ Ct, 2))
     k = reaching_k(Ft @ Ct, Ft @ Ct @ Bt)
     check_matched_bound(opts.K_g, k, equation="5.22", k_text="||F~C~|| ||(F~C~B~)^-1||")
-    check = None
-    if opts.controller_hz is not None:
-        req = SampledRequirement(opts.controller_hz)
-        sampling = SurfaceSampling.on(A, B, C, SurfaceLawTemplate.compensator(H, D, m, req.period), req)
-        check = sampling.for_surface(Ft, Ft @ Ct @ Bt, {"K_a": opts.K_a, "K_g": opts.K_g, "delta": opts.delta},
-                                     FC_norm=FC_norm, k=k)
-    reach = design_N(At, Bt, Ct, Ft, alpha=opts.alpha, rho_N=opts.rho_N, max_pole=opts.max_pole, sampled=check)
+    if tuned is None:
+        check = None
+        if opts.controller_hz is not None:
+            req = SampledRequirement(opts.controller_hz)
+            sampling = SurfaceSampling.on(A, B, C, SurfaceLawTemplate.compensator(H, D, m, req.period), req)
+            delta = 0.01 if opts.delta is None else opts.delta
+            check = sampling.for_surface(Ft, Ft @ Ct @ Bt, {"K_a": opts.K_a, "K_g": opts.K_g, "delta": delta},
+                                         FC_norm=FC_norm, k=k)
+        reach = design_N(At, Bt, Ct, Ft, alpha=opts.alpha, rho_N=opts.rho_N, max_pole=opts.max_pole, sampled=check)
+    else:
+        L = reachability_matrix(Ft, Ct, At, g.N, opts.alpha)
+        reach = {"N": g.N, "G_l": g.G_l, "lambda_max_L": float(np.linalg.eigvalsh(0.5 * (L + L.T))[-1]),
+                 "N_norm": float(np.linalg.norm(g.N, 2)), "gamma": list(map(float, tuned["gamma"])),
+                 "beta": float(tuned["beta"]), "L_obstruction": reaching_obstruction(Ft, Ct, At),
+                 "sampled_spectral_radius": tuned["spectral_radius"]}
     cl_poles = np.linalg.eigvals(closed_loop_matrix(At, Bt, Ct, Ft, reach["G_l"]))
     if not np.all(cl_poles.real < 0):
         raise DesignError(f"internal check failed: augmented closed loop not Hurwitz (poles {cl_poles})")
@@ -451,6 +497,12 @@ def design_compensator(triple: DesignTriple, options: CompensatorOptions | None 
     else:
         raise DesignError("; ".join(errors))
     real["gain_source"] = label
+    tuned = _flight_tuning(triple, cf, q, real, opts, region, comp_region)
+    delta = 0.01 if opts.delta is None else opts.delta
+    if tuned is not None:
+        real = _realise(cf, triple, q, tuned["K_hat"], tuned["K2"], tuned["K_c2"], opts, comp_region, tuned=tuned)
+        real["gain_source"] = f"{label}, flight-tuned"
+        delta = tuned["delta"]
     A11d, A11d_t, cl_poles, reach = real["A11d"], real["A11d_t"], real["cl_poles"], real["reach"]
     sliding_poles = np.sort_complex(np.linalg.eigvals(A11d))
     H, D, F, F_c, K, K_c, D1, D2 = (real[k] for k in ("H", "D", "F", "F_c", "K", "K_c", "D1", "D2"))
@@ -499,18 +551,122 @@ def design_compensator(triple: DesignTriple, options: CompensatorOptions | None 
         "FC_norm": FC_norm,
         "sampled_spectral_radius": reach["sampled_spectral_radius"],
     }
+    if tuned is not None:
+        info["flight_tuning"] = tuned["report"]
+        info["N_beta"] = reach["beta"]
+    if opts.complementary:
+        info["complementary"] = {str(k): float(v) for k, v in opts.complementary.items()}
     return SMCDesign(
         method="compensator",
         triple=triple,
         analysis=an.to_dict(),
         matrices={"H": H, "D": D, "F": F, "F_c": F_c, "G_l": G_l, "N": N, "K": K, "K_c": K_c,
                   "D_1": D1, "D_2": D2, "T": cf.T},
-        gains={"alpha": opts.alpha, "delta": opts.delta, "K_f": opts.K_f, "K_g": opts.K_g,
+        gains={"alpha": opts.alpha, "delta": delta, "K_f": opts.K_f, "K_g": opts.K_g,
                "K_a": opts.K_a},
         sliding_poles=sliding_poles,
         robustness=measures.to_dict(),
         info=info,
     )
+
+
+#: The sensor noise a compensator's flight tuning charges its law for when the design names none, as a fraction
+#: of each measured output's typical command (:func:`~flightsmc.ideal_model.unit_scale`): 0.001 rad or rad/s,
+#: 0.2 ft/s (the campaigns draw 0.0005-0.001 rad and 0.3 ft/s).
+DEFAULT_NOISE_FRACTION = 0.02
+
+
+def default_sensor_noise(triple: DesignTriple) -> dict[str, float]:
+    """RMS sensor noise on each measured output (not the integrals of integral action) for the flight tuning.
+
+    The compensator's state gives the search a direction that no turbulence response charges: the feedthrough
+    gain on an output the gusts barely move. Without noise the tuned B737 lateral compensator had 53 aileron per
+    rad of bank-angle error (the static design 5.5) and sat at the aileron's stops on 91 % of the steps after
+    the bank doublet; with this noise it flew inside its limits (aileron position-limited 0 %).
+    """
+    op = triple.operating_point if isinstance(triple.operating_point, Mapping) else {}
+    measured = set(op.get("outputs", triple.outputs))
+    return {o: DEFAULT_NOISE_FRACTION * unit_scale(triple.units.get(o, "")) for o in triple.outputs if o in measured}
+
+
+def _tuned_static_start(triple: DesignTriple, cf: CanonicalForm, q: int, opts: CompensatorOptions,
+                        region: PoleRegion) -> tuple | None:
+    """The flight-tuned static design (Chapter 4, the same region, rate and tuning options) embedded as a first
+    compensator design: K̂1 = [K1 0; 0 H̃1] with its surface K = T_m'[K1; K2], D2 = 0 and its β and rates γ. The
+    compensator then leaves the loop as the static law flies it (x_c is observed by nothing), so its tuning starts
+    where the static design ended and the compensator cannot fly worse than the static design it adds freedom to
+    (thesis §5.5.2). None when Kimura–Davison fails or the static design cannot be made."""
+    from .static import design_static
+
+    if not cf.kimura_davison:
+        return None
+    shared = {f.name: getattr(opts, f.name) for f in dataclasses.fields(StaticOptions) if hasattr(opts, f.name)}
+    shared["region"] = region
+    if shared.get("sensor_noise") is None:
+        shared["sensor_noise"] = default_sensor_noise(triple)
+    try:
+        d = design_static(triple, StaticOptions(**shared))
+    except (StructureError, RegionError, DesignError):
+        return None
+    tuning = d.info.get("flight_tuning")
+    if not tuning:
+        return None
+    K12 = cf.T_m.T @ np.asarray(d.matrices["K"])
+    K_hat = _static_embedding(cf, q, region, opts.seed, K1=K12[: cf.m_prime])
+    if K_hat is None:
+        return None
+    return ("the flight-tuned static design", K_hat, K12[cf.m_prime:], np.zeros((cf.m - cf.m_prime, q)),
+            np.zeros((q, cf.m)), float(tuning["beta"]), np.asarray(tuning["gamma"], float))
+
+
+def _flight_tuning(triple: DesignTriple, cf: CanonicalForm, q: int, real: Mapping[str, Any],
+                   opts: CompensatorOptions, region: PoleRegion, comp_region: PoleRegion) -> dict[str, Any] | None:
+    """K̂1, K2, K_c2, β, γ and δ refined for flight (:mod:`flightsmc.smc.compensator_tuning`) from the realised
+    first design ``real``, or None when the triple has no flight condition or the tuning is off."""
+    from ..flight_tuning import INFEASIBLE, has_flight_condition, plant_labels, tuning_problems
+    from .compensator_tuning import compensator_gains, compensator_loop, tune_compensator
+
+    if not opts.flight_tuning or opts.tuning_evals == 0 or opts.controller_hz is None:
+        return None
+    if not has_flight_condition(triple):
+        return None  # a thesis example: the region-based design stands
+    problem, others = tuning_problems(triple, opts if opts.sensor_noise is not None else
+                                      dataclasses.replace(opts, sensor_noise=default_sensor_noise(triple)))
+    reach = real["reach"]
+    gamma0 = float(np.max(reach["gamma"])) if np.size(reach["gamma"]) else 0.0
+    firsts = [("the thesis design", real["K_hat"], real["K2"], real["Kc2"], real["D2"], float(reach.get("beta", 0.0)),
+               np.full(cf.m, gamma0 or 1.0))]
+    embedded = _tuned_static_start(triple, cf, q, opts, region)
+    if embedded is not None:
+        firsts.append(embedded)
+    best = None
+    for label, K_hat0, K2_0, Kc2_0, D2_0, beta0, gamma0_v in firsts:
+        result = tune_compensator(
+            problem, cf, q, K_hat0, K2_0, Kc2_0, D2_0, alpha=opts.alpha, gamma0=gamma0_v, beta0=beta0, region=region,
+            compensator_region=comp_region, max_pole=opts.max_pole, K_g=opts.K_g, K_a=opts.K_a, delta=opts.delta,
+            boundary_sigmas=opts.boundary_sigmas, evals=opts.tuning_evals, restarts=opts.tuning_restarts,
+            others=others)
+        J = result[-1]["cost"]
+        J = INFEASIBLE if J is None else float(J)
+        if best is None or J < best[0]:
+            best = (J, label, result)
+    assert best is not None
+    K_hat, K2, Kc2, D2, F2, beta, gamma, report = best[2]
+    report["start"] = best[1]
+    report["starts"] = [f[0] for f in firsts]
+    g = compensator_gains(triple.A, triple.B, triple.C, cf, K_hat, K2, Kc2, D2, beta=beta, gamma=gamma,
+                          alpha=opts.alpha, F2=F2)
+    loop = compensator_loop(triple.B, triple.C, g, problem.T)
+    delta = opts.delta
+    if delta is None:
+        s_rms = problem.signal_rms(loop, g.F, g.F_t[:, :g.H.shape[0]])
+        delta = max(opts.boundary_sigmas * s_rms, 1e-9)
+        report["delta_rule"] = f"delta = {opts.boundary_sigmas:g} x predicted RMS of ||s|| ({s_rms:.4g})"
+    if opts.tuning_plants:
+        report["plants"] = plant_labels(opts.tuning_plants)
+    return {"K_hat": K_hat, "K2": K2, "K_c2": Kc2, "beta": beta, "gamma": gamma, "D2": D2, "F2": F2,
+            "D2_how": real["D2_how"], "spectral_radius": problem.spectral_radius(loop), "delta": float(delta),
+            "report": report}
 
 
 @dataclass(frozen=True)

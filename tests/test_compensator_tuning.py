@@ -1,0 +1,130 @@
+"""Flight tuning of the compensator design (thesis Chapter 5, :mod:`flightsmc.smc.compensator_tuning`).
+
+Before it, ``--method compensator`` took the thesis's region-based gains with δ = 0.01 and one reaching rate
+for both channels: in light turbulence it diverged on the F-16's lateral and longitudinal channels and on the
+c172x's lateral one (roll rate 1.3-2.1 rad/s RMS) and rode the throttle's stops on 93-98 % of the steps on the
+737 and c172x longitudinal scenarios. These tests pin the three things that make the tuned design fly: the
+coordinates of x_c (which set ρ of eq. 4.80), the static design as a first design the tuning starts from, and a
+flight in JSBSim at the c172x point that diverged.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from reference_systems import thesis_triple
+
+from flightsmc.canonical import canonical_form
+from flightsmc.smc.compensator import (
+    CompensatorOptions,
+    default_sensor_noise,
+    design_compensator,
+    reduced_matrix,
+    split_gain,
+)
+from flightsmc.smc.compensator_tuning import balanced, compensator_gains, compensator_loop
+
+
+def _surface_response(g, C, w):
+    """s(jω)/y(jω) = F_c (jωI - H)⁻¹ D + F: the surface the compensator makes of the output."""
+    q = g.H.shape[0]
+    return g.F_t[:, :q] @ np.linalg.solve(1j * w * np.eye(q) - g.H, g.D) + g.F
+
+
+def test_balanced_coordinates_move_no_pole_and_no_surface_but_scale_F_c_to_the_output_part():
+    # Thesis §5.5.1's triple (q = 1) with a gain K̂1 whose compensator column is far off scale (K_c ~ 1e3, what
+    # an unconstrained search drifted to on the F-16's lateral channel).
+    triple = thesis_triple("thesis-5.5.1")
+    d = design_compensator(triple, CompensatorOptions(controller_hz=None))
+    cf = canonical_form(triple.A, triple.B, triple.C)
+    q, mp, pm = d.info["order"], cf.m_prime, cf.p - cf.m
+    K_hat = np.asarray(d.info["K_hat"], float).copy()
+    K_hat[:mp, pm:] *= 1e3
+    K2, Kc2 = np.asarray(d.info["K2"], float), np.asarray(d.info["K_c2"], float).reshape(cf.m - mp, q)
+    D2 = np.asarray(d.matrices["D_2"], float)
+    F2 = np.linalg.inv(cf.B2)
+    K_hat_b, Kc2_b, D2_b = balanced(cf, triple.C, K_hat, K2, Kc2, D2, F2)
+    before = compensator_gains(triple.A, triple.B, triple.C, cf, K_hat, K2, Kc2, D2, beta=0.3, gamma=np.ones(cf.m),
+                               alpha=0.0, F2=F2)
+    after = compensator_gains(triple.A, triple.B, triple.C, cf, K_hat_b, K2, Kc2_b, D2_b, beta=0.3,
+                              gamma=np.ones(cf.m), alpha=0.0, F2=F2)
+    # The compensator's poles, the augmented sliding motion (eq. 5.10-5.12) and the surface it makes of y.
+    np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(after.H)),
+                               np.sort_complex(np.linalg.eigvals(before.H)), rtol=1e-9)
+
+    def sliding(K_hat_, Kc2_, g):
+        K1, Kc1, D1t, H1t = split_gain(K_hat_, mp, pm)
+        return np.sort_complex(np.linalg.eigvals(reduced_matrix(cf, g.K, g.K_c, D1t, H1t)))
+
+    np.testing.assert_allclose(sliding(K_hat_b, Kc2_b, after), sliding(K_hat, Kc2, before), rtol=1e-7, atol=1e-9)
+    for w in (0.01, 0.3, 3.0, 30.0):
+        np.testing.assert_allclose(_surface_response(after, triple.C, w), _surface_response(before, triple.C, w),
+                                   rtol=1e-9, atol=1e-12)
+    # The new scale: each column of F_c has the norm of FC, where before it was ~1e3 times off.
+    FC = np.linalg.norm(after.F @ triple.C, 2)
+    np.testing.assert_allclose(np.linalg.norm(after.F_t[:, :q], axis=0), FC, rtol=1e-12)
+    assert np.linalg.norm(before.F_t[:, :q]) > 100 * FC
+
+
+@pytest.mark.jsbsim
+def test_the_static_design_embedded_as_a_first_compensator_flies_the_static_loop():
+    # x_c enters no surface (K_c = 0): the compensator's sampled loop is the static law's, whatever H and D are.
+    from flightsmc.flight.linearise import linearise
+    from flightsmc.flight.trim import trim
+    from flightsmc.flight_tuning import tuning_problems
+    from flightsmc.robust import DEFAULT_REGION
+    from flightsmc.sampled import linearise_law
+    from flightsmc.smc.compensator import _tuned_static_start
+    from flightsmc.smc.static import StaticOptions, design_static
+
+    triple = linearise(trim("f16", "mach=0.30,alt_ft=5000"), "lateral_full")
+    cf = canonical_form(triple.A, triple.B, triple.C)
+    opts = CompensatorOptions(order=1)
+    start = _tuned_static_start(triple, cf, 1, opts, DEFAULT_REGION)
+    assert start is not None and start[0] == "the flight-tuned static design"
+    _, K_hat, K2, Kc2, D2, beta, gamma = start
+    g = compensator_gains(triple.A, triple.B, triple.C, cf, K_hat, K2, Kc2, D2, beta=beta, gamma=gamma, alpha=0.0,
+                          F2=np.linalg.inv(cf.B2))
+    loop = compensator_loop(triple.B, triple.C, g, 1 / 60)
+    static = design_static(triple, StaticOptions(sensor_noise=default_sensor_noise(triple),
+                                                 tuning_evals=opts.tuning_evals))  # the start's own options
+    L = linearise_law(static.law(), 1 / 60)  # u = D_c y inside the boundary layer, plus ρ(0)/δ F y
+    kappa = static.law().rho(np.zeros(triple.p)) / static.gains["delta"]
+    D_static = L.D_c + kappa * np.linalg.solve(static.matrices["F"] @ triple.C @ triple.B, static.matrices["F"])
+    np.testing.assert_allclose(loop.D_u, D_static, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(loop.C_u, 0.0, atol=1e-12)
+    problem, _ = tuning_problems(triple, opts)
+    assert problem.spectral_radius(loop) < 1.0
+
+
+@pytest.mark.jsbsim
+def test_default_sensor_noise_is_two_percent_of_each_measured_outputs_typical_command():
+    from flightsmc.flight.linearise import linearise
+    from flightsmc.flight.trim import trim
+    from flightsmc.integral import augment
+
+    triple = augment(linearise(trim("f16", "mach=0.30,alt_ft=5000"), "longitudinal_att"), ("theta", "V"))
+    noise = default_sensor_noise(triple)
+    # 0.02 x unit_scale: 0.05 rad (or rad/s) -> 0.001, 10 ft/s -> 0.2 ft/s; the integrals are not measured.
+    assert noise == pytest.approx({"q": 0.001, "V": 0.2, "theta": 0.001}, rel=1e-12)
+
+
+@pytest.mark.slow
+@pytest.mark.jsbsim
+def test_tuned_compensator_flies_the_c172x_lateral_point_where_the_thesis_gains_diverged(tmp_path):
+    # c172x lateral_full at 100 KCAS/3000 ft, light turbulence, the scenario's bank doublet, 30 s, the seed that
+    # point flies with in the scenario. The untuned compensator (the issue-13 sweep) diverged there with a roll
+    # rate of 1.73 rad/s RMS; the tuned one must be stable and inside every limit (position-limited <= 5 %,
+    # rate-limited <= 10 % of the steps: issue 13's limits). Measured: roll rate 0.020 rad/s RMS, aileron
+    # rate-limited 1 % of the steps.
+    from flightsmc.catalogue import load_scenario
+    from flightsmc.scenario import run_scenario
+
+    spec = load_scenario("c172x_lateral").SPEC
+    row, = run_scenario(spec, out=tmp_path, duration_s=30.0, flight_points=["vc_kts=100,alt_ft=3000"], seed=1,
+                        quiet=True, method="compensator")["runs"]
+    assert row["stable"], row["end_reason"]
+    for name, m in row["inputs"].items():
+        assert m["position_limited_fraction"] <= 0.05, (name, m)
+        assert m["rate_limited_fraction"] <= 0.10, (name, m)
+    assert row["tracking_rms"]["p"] < 0.05  # rad/s
