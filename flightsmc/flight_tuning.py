@@ -34,7 +34,8 @@ from .gusts import DiscreteLoop, GustModel, flight_condition, gust_inputs, gust_
 from .ideal_model import unit_scale
 from .triple import DesignTriple
 
-__all__ = ["FlightObjective", "TuningProblem", "TURBULENCE_LEVELS", "INFEASIBLE", "disk_margin_fast", "staged_search",
+__all__ = ["FlightObjective", "FlightTuningOptions",
+           "TuningProblem", "TURBULENCE_LEVELS", "INFEASIBLE", "disk_margin_fast", "staged_search",
            "has_flight_condition", "input_limits_known", "tuning_problems", "check_tuning_extras", "plant_labels",
            "tuning_decay_rate"]
 
@@ -360,6 +361,52 @@ def staged_search(cost: Any, starts: Sequence[np.ndarray], evals: int, *, minimi
 INTEGRAL_DECAY_RATE = 0.02
 #: Least decay rate [1/s] without integral action: slow but stable modes are the aircraft's own.
 PLAIN_DECAY_RATE = 0.01
+
+
+@dataclass(frozen=True)
+class FlightTuningOptions:
+    """The flight-tuning options every tuned sliding-mode design takes (static, compensator, observer).
+
+    Attributes
+    ----------
+    flight_tuning : bool
+        Tune the design's free parameters for flight when the triple has a flight condition
+        (:func:`has_flight_condition`); a thesis example keeps its region-based gains.
+    turbulence : {"light", "moderate", "severe"}
+        The turbulence the tuning designs for (:data:`TURBULENCE_LEVELS`).
+    output_scale : mapping, optional
+        Acceptable RMS of each output in that turbulence (:class:`FlightObjective`).
+    tuning_evals : int
+        Cost evaluations of the tuning.
+    tuning_restarts : int
+        Restarts of the tuning's last stage from its optimum (:func:`staged_search`).
+    decay_rate : float, optional
+        Least decay rate [1/s] of the tuned sampled loop (default :func:`tuning_decay_rate`).
+    effectiveness : tuple of float
+        The input effectiveness factors the tuning scores (:class:`FlightObjective`).
+    tuning_plants : tuple of DesignTriple
+        Linearisations of the same channel at other flight points that the tuning also scores.
+    boundary_sigmas : float
+        δ = ``boundary_sigmas`` times the predicted RMS of ‖s‖ after tuning, when the design's δ is None.
+    complementary : mapping, optional
+        Air-data outputs (``{"V": 0.1}``) the law reads through a complementary filter of that crossover
+        [rad/s] (gusts are not chased); the design records it in ``info["complementary"]`` and the flight
+        runners apply it.
+    sensor_noise : mapping, optional
+        RMS of the white noise on each measured output (``{"theta": 0.0005}``) the tuning charges the law for.
+    """
+
+    flight_tuning: bool = True
+    turbulence: str = "light"
+    output_scale: Any = field(default=None, compare=False)
+    tuning_evals: int = 1500
+    tuning_restarts: int = 0
+    decay_rate: float | None = None
+    effectiveness: tuple[float, ...] = (1.0, 0.6)
+    tuning_plants: tuple[DesignTriple, ...] = field(default=(), compare=False)
+    boundary_sigmas: float = 3.0
+    complementary: Any = field(default=None, compare=False)
+    sensor_noise: Any = field(default=None, compare=False)
 
 
 def input_limits_known(triple: DesignTriple) -> bool:

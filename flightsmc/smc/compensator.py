@@ -54,7 +54,7 @@ from ..analysis import analyze, complex_pairs, is_controllable, is_observable, r
 from ..canonical import CanonicalForm, canonical_form
 from ..defaults import DEFAULT_MAX_POLE
 from ..errors import DesignError, RegionError, StructureError
-from ..flight_tuning import check_tuning_extras
+from ..flight_tuning import FlightTuningOptions, check_tuning_extras
 from ..ideal_model import unit_scale
 from ..robust import (
     DEFAULT_REGION,
@@ -85,7 +85,7 @@ __all__ = [
 
 
 @dataclass(frozen=True)
-class CompensatorOptions:
+class CompensatorOptions(FlightTuningOptions):
     """Options of the compensator design (the shared ones as in :class:`StaticOptions`).
 
     Attributes
@@ -129,17 +129,6 @@ sensor_noise, boundary_sigmas, decay_rate
     order: int | None = None
     compensator_region: PoleRegion | None = None
     controller_hz: float | None = DEFAULT_CONTROLLER_HZ
-    flight_tuning: bool = True
-    turbulence: str = "light"
-    output_scale: Any = field(default=None, compare=False)
-    tuning_evals: int = 1500
-    tuning_restarts: int = 0
-    effectiveness: tuple[float, ...] = (1.0, 0.6)
-    tuning_plants: tuple[DesignTriple, ...] = field(default=(), compare=False)
-    boundary_sigmas: float = 3.0
-    complementary: Any = field(default=None, compare=False)
-    sensor_noise: Any = field(default=None, compare=False)
-    decay_rate: float | None = None
 
     def __post_init__(self) -> None:
         # The shared options are validated by StaticOptions (same names, same messages).

@@ -60,7 +60,7 @@ from ..canonical import (
 )
 from ..defaults import DEFAULT_MAX_POLE, ZERO_TOL
 from ..errors import DesignError, FlightSmcError, RegionError, StructureError
-from ..flight_tuning import check_tuning_extras
+from ..flight_tuning import FlightTuningOptions, check_tuning_extras
 from ..formatting import format_complex
 from ..margins import elementwise_margin, elementwise_sensitivity, worst_direction_abscissa
 from ..robust import (
@@ -109,7 +109,7 @@ DEFAULT_A22S_POLE = -5.0
 
 
 @dataclass(frozen=True)
-class ObserverOptions:
+class ObserverOptions(FlightTuningOptions):
     """Options of the observer-based design (defaults suit a 100 Hz flight controller).
 
     Attributes
@@ -205,17 +205,6 @@ class ObserverOptions:
     time_budget_s: float = 30.0
     uncertainty: float = 0.1
     controller_hz: float = 60.0
-    flight_tuning: bool = True
-    turbulence: str = "light"
-    output_scale: Any = field(default=None, compare=False)
-    tuning_evals: int = 1500
-    tuning_restarts: int = 0
-    decay_rate: float | None = None
-    effectiveness: tuple[float, ...] = (1.0, 0.6)
-    tuning_plants: tuple[DesignTriple, ...] = field(default=(), compare=False)
-    boundary_sigmas: float = 3.0
-    complementary: Any = field(default=None, compare=False)
-    sensor_noise: Any = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         for name in ("B1_weight", "K_f", "K_g", "K_gamma", "uncertainty"):

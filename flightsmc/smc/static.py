@@ -19,7 +19,7 @@ its requirement is feasible.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -30,7 +30,7 @@ from ..analysis import analyze, complex_pairs, require_regular_form_assumptions
 from ..canonical import CanonicalForm, canonical_form
 from ..defaults import DEFAULT_MAX_POLE
 from ..errors import DesignError, StructureError
-from ..flight_tuning import check_tuning_extras
+from ..flight_tuning import FlightTuningOptions, check_tuning_extras
 from ..robust import DEFAULT_REGION, PoleRegion, eigenvector_condition, place_output_feedback, robustness_measures
 from ..sampled import (
     DEFAULT_CONTROLLER_HZ,
@@ -56,7 +56,7 @@ __all__ = [
 
 
 @dataclass(frozen=True)
-class StaticOptions:
+class StaticOptions(FlightTuningOptions):
     """Options of the static design (all have defaults suited to a 100 Hz flight controller).
 
     Attributes
@@ -128,17 +128,7 @@ class StaticOptions:
     reach_rate: float | None = None
     F2: str = "inverse_B2"
     controller_hz: float | None = DEFAULT_CONTROLLER_HZ
-    flight_tuning: bool = True
-    turbulence: str = "light"
-    output_scale: Any = field(default=None, compare=False)
     tuning_evals: int = 1200
-    tuning_restarts: int = 0
-    effectiveness: tuple[float, ...] = (1.0, 0.6)
-    tuning_plants: tuple[DesignTriple, ...] = field(default=(), compare=False)
-    boundary_sigmas: float = 3.0
-    complementary: Any = field(default=None, compare=False)
-    sensor_noise: Any = field(default=None, compare=False)
-    decay_rate: float | None = None
 
     def __post_init__(self) -> None:
         if self.controller_hz is not None:
