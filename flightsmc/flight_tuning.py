@@ -37,7 +37,7 @@ from .triple import DesignTriple
 __all__ = ["FlightObjective", "FlightTuningOptions",
            "TuningProblem", "TURBULENCE_LEVELS", "INFEASIBLE", "disk_margin_fast", "staged_search",
            "has_flight_condition", "input_limits_known", "tuning_problems", "check_tuning_extras", "plant_labels",
-           "tuning_decay_rate"]
+           "tuning_decay_rate", "default_sensor_noise", "DEFAULT_NOISE_FRACTION"]
 
 #: The cost of an infeasible candidate (unstable or too slowly decaying sampled loop): above any
 #: feasible cost, so that a search never prefers one.
@@ -454,12 +454,33 @@ def check_tuning_extras(opts: Any) -> None:
                           f"{[type(t).__name__ for t in opts.tuning_plants]}")
 
 
-def tuning_problems(triple: DesignTriple, opts: Any) -> tuple[TuningProblem, list[TuningProblem]]:
+#: The sensor noise the compensator's and the observer's flight tuning charge their laws for when the design
+#: names none, as a fraction of each measured output's typical command (:func:`~flightsmc.ideal_model.unit_scale`):
+#: 0.001 rad or rad/s, 0.2 ft/s (the campaigns draw 0.0005-0.001 rad and 0.3 ft/s).
+DEFAULT_NOISE_FRACTION = 0.02
+
+
+def default_sensor_noise(triple: DesignTriple) -> dict[str, float]:
+    """RMS sensor noise on each measured output (not the integrals of integral action) for a flight tuning.
+
+    A compensator's or an observer's state gives the search directions that no turbulence response charges: the
+    feedthrough gain on an output the gusts barely move. Tuned without noise, the B737 lateral compensator had 53
+    aileron per rad of bank-angle error (the static design 5.5) and sat at the aileron's stops on 91 % of the
+    steps after the bank doublet, and the c172x's longitudinal observer design held the throttle at a stop on
+    half the steps and departed at 100 and 120 KCAS; with this noise both flew inside their limits.
+    """
+    op = triple.operating_point if isinstance(triple.operating_point, Mapping) else {}
+    measured = set(op.get("outputs", triple.outputs))
+    return {o: DEFAULT_NOISE_FRACTION * unit_scale(triple.units.get(o, "")) for o in triple.outputs if o in measured}
+
+
+def tuning_problems(triple: DesignTriple, opts: Any, *,
+                    noise_default: bool = False) -> tuple[TuningProblem, list[TuningProblem]]:
     """The tuning problem of the design triple and one per ``opts.tuning_plants`` (the same channel: the same
     inputs and outputs; states may add actuator lags; each with its flight condition), at
     ``opts.controller_hz`` with the objective a tuned design's options give (``turbulence``,
     ``output_scale``, ``complementary``, ``decay_rate`` through :func:`tuning_decay_rate`, ``sensor_noise``,
-    ``effectiveness``).
+    ``effectiveness``). ``noise_default``: ``sensor_noise`` None stands for :func:`default_sensor_noise`.
 
     Raises
     ------
@@ -469,7 +490,8 @@ def tuning_problems(triple: DesignTriple, opts: Any) -> tuple[TuningProblem, lis
     objective = FlightObjective(turbulence=opts.turbulence, output_scale=opts.output_scale,
                                 complementary=opts.complementary,
                                 decay_rate=tuning_decay_rate(triple, opts.decay_rate),
-                                sensor_noise=opts.sensor_noise, effectiveness=opts.effectiveness)
+                                sensor_noise=default_sensor_noise(triple) if noise_default and opts.sensor_noise is None
+                                else opts.sensor_noise, effectiveness=opts.effectiveness)
     hz = opts.controller_hz
     others = []
     for other in opts.tuning_plants:

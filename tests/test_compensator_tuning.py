@@ -4,8 +4,8 @@ Before it, ``--method compensator`` took the thesis's region-based gains with δ
 for both channels: in light turbulence it diverged on the F-16's lateral and longitudinal channels and on the
 c172x's lateral one (roll rate 1.3-2.1 rad/s RMS) and rode the throttle's stops on 93-98 % of the steps on the
 737 and c172x longitudinal scenarios. These tests pin the three things that make the tuned design fly: the
-coordinates of x_c (which set ρ of eq. 4.80), the static design as a first design the tuning starts from, and a
-flight in JSBSim at the c172x point that diverged.
+coordinates of x_c (which set ρ of eq. 4.80) and the static design as a first design the tuning starts from; the
+flight in JSBSim at the c172x point that diverged is in ``test_flight_tuning.py``.
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ from reference_systems import thesis_triple
 from flightsmc.canonical import canonical_form
 from flightsmc.smc.compensator import (
     CompensatorOptions,
-    default_sensor_noise,
     design_compensator,
     reduced_matrix,
     split_gain,
@@ -86,6 +85,8 @@ def test_the_static_design_embedded_as_a_first_compensator_flies_the_static_loop
     g = compensator_gains(triple.A, triple.B, triple.C, cf, K_hat, K2, Kc2, D2, beta=beta, gamma=gamma, alpha=0.0,
                           F2=np.linalg.inv(cf.B2))
     loop = compensator_loop(triple.B, triple.C, g, 1 / 60)
+    from flightsmc.flight_tuning import default_sensor_noise
+
     static = design_static(triple, StaticOptions(sensor_noise=default_sensor_noise(triple),
                                                  tuning_evals=opts.tuning_evals))  # the start's own options
     L = linearise_law(static.law(), 1 / 60)  # u = D_c y inside the boundary layer, plus ρ(0)/δ F y
@@ -95,36 +96,3 @@ def test_the_static_design_embedded_as_a_first_compensator_flies_the_static_loop
     np.testing.assert_allclose(loop.C_u, 0.0, atol=1e-12)
     problem, _ = tuning_problems(triple, opts)
     assert problem.spectral_radius(loop) < 1.0
-
-
-@pytest.mark.jsbsim
-def test_default_sensor_noise_is_two_percent_of_each_measured_outputs_typical_command():
-    from flightsmc.flight.linearise import linearise
-    from flightsmc.flight.trim import trim
-    from flightsmc.integral import augment
-
-    triple = augment(linearise(trim("f16", "mach=0.30,alt_ft=5000"), "longitudinal_att"), ("theta", "V"))
-    noise = default_sensor_noise(triple)
-    # 0.02 x unit_scale: 0.05 rad (or rad/s) -> 0.001, 10 ft/s -> 0.2 ft/s; the integrals are not measured.
-    assert noise == pytest.approx({"q": 0.001, "V": 0.2, "theta": 0.001}, rel=1e-12)
-
-
-@pytest.mark.slow
-@pytest.mark.jsbsim
-def test_tuned_compensator_flies_the_c172x_lateral_point_where_the_thesis_gains_diverged(tmp_path):
-    # c172x lateral_full at 100 KCAS/3000 ft, light turbulence, the scenario's bank doublet, 30 s, the seed that
-    # point flies with in the scenario. The untuned compensator (the issue-13 sweep) diverged there with a roll
-    # rate of 1.73 rad/s RMS; the tuned one must be stable and inside every limit (position-limited <= 5 %,
-    # rate-limited <= 10 % of the steps: issue 13's limits). Measured: roll rate 0.020 rad/s RMS, aileron
-    # rate-limited 1 % of the steps.
-    from flightsmc.catalogue import load_scenario
-    from flightsmc.scenario import run_scenario
-
-    spec = load_scenario("c172x_lateral").SPEC
-    row, = run_scenario(spec, out=tmp_path, duration_s=30.0, flight_points=["vc_kts=100,alt_ft=3000"], seed=1,
-                        quiet=True, method="compensator")["runs"]
-    assert row["stable"], row["end_reason"]
-    for name, m in row["inputs"].items():
-        assert m["position_limited_fraction"] <= 0.05, (name, m)
-        assert m["rate_limited_fraction"] <= 0.10, (name, m)
-    assert row["tracking_rms"]["p"] < 0.05  # rad/s

@@ -289,3 +289,37 @@ def test_tuning_points_are_linearised_with_their_lags_and_recorded_in_the_design
     d = design_for(triple, method="static", options={"tuning_points": ["mach=0.45,alt_ft=10000"],
                                                     "tuning_actuator_tau_s": lags, "tuning_evals": 200})
     assert d.info["flight_tuning"]["plants"] == [{"flight_point": "mach=0.45,alt_ft=10000", "actuator_lags_s": lags}]
+
+
+@pytest.mark.jsbsim
+def test_default_sensor_noise_is_two_percent_of_each_measured_outputs_typical_command():
+    from flightsmc.flight.linearise import linearise
+    from flightsmc.flight.trim import trim
+    from flightsmc.flight_tuning import default_sensor_noise
+    from flightsmc.integral import augment
+
+    triple = augment(linearise(trim("f16", "mach=0.30,alt_ft=5000"), "longitudinal_att"), ("theta", "V"))
+    noise = default_sensor_noise(triple)
+    # 0.02 x unit_scale: 0.05 rad (or rad/s) -> 0.001, 10 ft/s -> 0.2 ft/s; the integrals are not measured.
+    assert noise == pytest.approx({"q": 0.001, "V": 0.2, "theta": 0.001}, rel=1e-12)
+
+
+#: Where a tuned dynamic design failed before this stop, flown again: (scenario, method, output, RMS bound). The
+#: untuned compensator diverged on the c172x's lateral channel at 100 KCAS (roll rate 1.73 rad/s RMS); the observer
+#: design tuned without sensor noise held the c172x's throttle at a stop on 54 % of the steps and departed at
+#: 100 KCAS (V error 58 ft/s RMS). Measured in the 60 s scenario flights: roll rate 0.020 rad/s, aileron
+#: rate-limited 1 %; V 5.0 ft/s, theta 0.020 rad, no input limited.
+FAILED_BEFORE = [("c172x_lateral", "compensator", "p", 0.05), ("c172x_longitudinal", "observer", "V", 10.0)]
+
+
+@pytest.mark.slow
+@pytest.mark.jsbsim
+@pytest.mark.parametrize(("scenario", "method", "output", "bound"), FAILED_BEFORE)
+def test_tuned_dynamic_designs_fly_the_c172x_point_where_they_failed(tmp_path, scenario, method, output, bound):
+    # 100 KCAS/3000 ft with the scenario's options, light turbulence, its commands, 30 s, the seed that point flies
+    # with in the scenario: stable, inside issue 13's limits (5 % / 10 %), and the output's RMS under its bound.
+    from flight_checks import assert_stable_inside_limits, fly_scenario_point
+
+    row = fly_scenario_point(scenario, "vc_kts=100,alt_ft=3000", tmp_path, method=method, seed=1)
+    assert_stable_inside_limits(row)
+    assert row["tracking_rms"][output] < bound

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from flight_checks import POSITION_LIMITED_MAX, assert_stable_inside_limits
 
 from flightsmc.catalogue import load_scenario
 from flightsmc.scenario import run_scenario
@@ -32,10 +33,7 @@ def _mean_ratios(spec, smc, lqg):
 def test_b737_longitudinal_flies_inside_the_limits_and_tracks_like_the_lqg(tmp_path):
     spec, smc, lqg = _pair("b737_longitudinal", tmp_path)
     for row in smc:
-        assert row["stable"], row["flight_point"]
-        for name, v in row["inputs"].items():
-            assert v["position_limited_fraction"] <= 0.05, (row["flight_point"], name, v)
-            assert v["rate_limited_fraction"] <= 0.10, (row["flight_point"], name, v)
+        assert_stable_inside_limits(row)
     ratios = _mean_ratios(spec, smc, lqg)
     assert all(r <= 1.2 for r in ratios.values()), ratios
 
@@ -48,11 +46,8 @@ def test_c172x_longitudinal_flies_inside_the_limits_but_at_its_top_speed(tmp_pat
     spec, smc, lqg = _pair("c172x_longitudinal", tmp_path)
     assert [r["flight_point"] for r in smc][-1] == "vc_kts=120,alt_ft=3000"
     for row in smc:
-        assert row["stable"], row["flight_point"]
         top = row["flight_point"] == "vc_kts=120,alt_ft=3000"
-        for name, v in row["inputs"].items():
-            assert v["position_limited_fraction"] <= (0.10 if top else 0.05), (row["flight_point"], name, v)
-            assert v["rate_limited_fraction"] <= 0.10, (row["flight_point"], name, v)
+        assert_stable_inside_limits(row, position=0.10 if top else POSITION_LIMITED_MAX)
     ratios = _mean_ratios(spec, smc, lqg)
     assert all(r <= 1.2 for r in ratios.values()), ratios
     assert max(r["inputs"]["throttle"]["position_limited_fraction"] for r in lqg) > 0.10  # the baseline's, for scale

@@ -54,8 +54,7 @@ from ..analysis import analyze, complex_pairs, is_controllable, is_observable, r
 from ..canonical import CanonicalForm, canonical_form
 from ..defaults import DEFAULT_MAX_POLE
 from ..errors import DesignError, RegionError, StructureError
-from ..flight_tuning import FlightTuningOptions, check_tuning_extras
-from ..ideal_model import unit_scale
+from ..flight_tuning import FlightTuningOptions, check_tuning_extras, default_sensor_noise
 from ..robust import (
     DEFAULT_REGION,
     PoleRegion,
@@ -114,7 +113,7 @@ class CompensatorOptions(FlightTuningOptions):
 sensor_noise, boundary_sigmas, decay_rate
         As in :class:`~flightsmc.smc.static.StaticOptions` (``delta`` None: ``boundary_sigmas`` times the
         predicted RMS of ‖s‖ in the design turbulence after flight tuning, else 0.01), except that
-        ``sensor_noise`` None charges the law for :func:`default_sensor_noise`.
+        ``sensor_noise`` None charges the law for :func:`~flightsmc.flight_tuning.default_sensor_noise`.
     """
 
     region: PoleRegion | None = None
@@ -490,7 +489,7 @@ def design_compensator(triple: DesignTriple, options: CompensatorOptions | None 
     delta = 0.01 if opts.delta is None else opts.delta
     if tuned is not None:
         real = _realise(cf, triple, q, tuned["K_hat"], tuned["K2"], tuned["K_c2"], opts, comp_region, tuned=tuned)
-        real["gain_source"] = f"{label}, flight-tuned"
+        real["gain_source"] = f"flight-tuned from {tuned['report']['start']}"
         delta = tuned["delta"]
     A11d, A11d_t, cl_poles, reach = real["A11d"], real["A11d_t"], real["cl_poles"], real["reach"]
     sliding_poles = np.sort_complex(np.linalg.eigvals(A11d))
@@ -523,7 +522,7 @@ def design_compensator(triple: DesignTriple, options: CompensatorOptions | None 
         "D2_choice": D2_how,
         "compensator_poles": complex_pairs(np.sort_complex(np.linalg.eigvals(H))),
         "placement_method": placement.method,
-        "gain_source": label,
+        "gain_source": real["gain_source"],
         "rejected_candidates": errors,
         "working_poles": complex_pairs(np.sort_complex(np.linalg.eigvals(A11d_t))),
         "robustness_working": working.to_dict(),
@@ -557,25 +556,6 @@ def design_compensator(triple: DesignTriple, options: CompensatorOptions | None 
         robustness=measures.to_dict(),
         info=info,
     )
-
-
-#: The sensor noise a compensator's flight tuning charges its law for when the design names none, as a fraction
-#: of each measured output's typical command (:func:`~flightsmc.ideal_model.unit_scale`): 0.001 rad or rad/s,
-#: 0.2 ft/s (the campaigns draw 0.0005-0.001 rad and 0.3 ft/s).
-DEFAULT_NOISE_FRACTION = 0.02
-
-
-def default_sensor_noise(triple: DesignTriple) -> dict[str, float]:
-    """RMS sensor noise on each measured output (not the integrals of integral action) for the flight tuning.
-
-    The compensator's state gives the search a direction that no turbulence response charges: the feedthrough
-    gain on an output the gusts barely move. Without noise the tuned B737 lateral compensator had 53 aileron per
-    rad of bank-angle error (the static design 5.5) and sat at the aileron's stops on 91 % of the steps after
-    the bank doublet; with this noise it flew inside its limits (aileron position-limited 0 %).
-    """
-    op = triple.operating_point if isinstance(triple.operating_point, Mapping) else {}
-    measured = set(op.get("outputs", triple.outputs))
-    return {o: DEFAULT_NOISE_FRACTION * unit_scale(triple.units.get(o, "")) for o in triple.outputs if o in measured}
 
 
 def _tuned_static_start(triple: DesignTriple, cf: CanonicalForm, q: int, opts: CompensatorOptions,
@@ -619,8 +599,7 @@ def _flight_tuning(triple: DesignTriple, cf: CanonicalForm, q: int, real: Mappin
         return None
     if not has_flight_condition(triple):
         return None  # a thesis example: the region-based design stands
-    problem, others = tuning_problems(triple, opts if opts.sensor_noise is not None else
-                                      dataclasses.replace(opts, sensor_noise=default_sensor_noise(triple)))
+    problem, others = tuning_problems(triple, opts, noise_default=True)
     reach = real["reach"]
     gamma0 = float(np.max(reach["gamma"])) if np.size(reach["gamma"]) else 0.0
     firsts = [("the thesis design", real["K_hat"], real["K2"], real["Kc2"], real["D2"], float(reach.get("beta", 0.0)),
