@@ -454,9 +454,9 @@ def check_tuning_extras(opts: Any) -> None:
                           f"{[type(t).__name__ for t in opts.tuning_plants]}")
 
 
-#: The sensor noise the compensator's and the observer's flight tuning charge their laws for when the design
-#: names none, as a fraction of each measured output's typical command (:func:`~flightsmc.ideal_model.unit_scale`):
-#: 0.001 rad or rad/s, 0.2 ft/s (the campaigns draw 0.0005-0.001 rad and 0.3 ft/s).
+#: The sensor noise the compensator's flight tuning charges its law for when the design names none, as a
+#: fraction of each measured output's typical command (:func:`~flightsmc.ideal_model.unit_scale`): 0.001 rad or
+#: rad/s, 0.2 ft/s (the campaigns draw 0.0005-0.001 rad and 0.3 ft/s).
 DEFAULT_NOISE_FRACTION = 0.02
 
 
@@ -467,7 +467,10 @@ def default_sensor_noise(triple: DesignTriple) -> dict[str, float]:
     feedthrough gain on an output the gusts barely move. Tuned without noise, the B737 lateral compensator had 53
     aileron per rad of bank-angle error (the static design 5.5) and sat at the aileron's stops on 91 % of the
     steps after the bank doublet, and the c172x's longitudinal observer design held the throttle at a stop on
-    half the steps and departed at 100 and 120 KCAS; with this noise both flew inside their limits.
+    half the steps and departed at 100 and 120 KCAS; with this noise both flew inside their limits. Only the
+    compensator's tuning takes it by default: the observer's would move the main job's design (its campaign's
+    worst case at M0.30 then loses to the LQG's by 0.2 %, and the F-16's longitudinal auto design gets a
+    compensator pole at +0.007 1/s), so an observer design names it (``sensor_noise``, ``--sensor-noise``).
     """
     op = triple.operating_point if isinstance(triple.operating_point, Mapping) else {}
     measured = set(op.get("outputs", triple.outputs))

@@ -17,12 +17,12 @@ design point and on the linearisations of the two other points flown with a 0.05
 limit-cycle at the faster points; every mode decays at 0.045 1/s or faster (the airspeed integral's
 is the slowest), and the search is restarted three times from its optimum (rounding in the
 linearisation then moves the pitch-attitude RMS by under 10 %, against 2.5 times with none). The
-boundary layer δ is three times the predicted RMS of ‖σ‖. It is tuned for noise-free sensors
-(``sensor_noise = {}``; an observer design otherwise charges 2 % of each output's typical command): with that
-noise it flies θ 1.84 / 1.47 / 1.10 mrad and V 3.57 / 3.45 / 2.51 ft/s RMS at the three points, but the
-effectiveness case (elevator 0.5, throttle 0.6) reads 0.416 against 0.401 (issue-13 note). The controller
-runs at 60 Hz (the F-16's digital flight control computer runs at 64 Hz) against JSBSim's 120 Hz; one Rerun
-recording and one metrics JSON per flight point. ``--method lqg`` flies the LQG baseline on the same flights.
+boundary layer δ is three times the predicted RMS of ‖σ‖. It is tuned for noise-free sensors: tuned with
+``flightsmc.flight_tuning.default_sensor_noise`` it flies θ 1.84 / 1.47 / 1.10 mrad and V 3.57 / 3.45 / 2.51
+ft/s RMS at the three points, but the effectiveness case (elevator 0.5, throttle 0.6) reads 0.416 against
+0.401 (issue-13 note). The controller runs at 60 Hz (the F-16's digital flight control computer runs at 64 Hz)
+against JSBSim's 120 Hz; one Rerun recording and one metrics JSON per flight point. ``--method lqg`` flies the
+LQG baseline on the same flights.
 
     python scenarios/f16_longitudinal.py --out out/f16_longitudinal [--duration 60] [--seed 0] [--spawn]
 """
@@ -46,7 +46,7 @@ SPEC = ScenarioSpec(
     design_options={"integral": "theta,V", "output_scale": {"theta": 0.005, "V": 1.5},
                     "tuning_points": ("mach=0.45,alt_ft=10000", "mach=0.50,alt_ft=15000"),
                     "tuning_actuator_tau_s": {"elevator": 0.05, "throttle": 0.5}, "tuning_restarts": 3,
-                    "decay_rate": 0.045, "sensor_noise": {}},
+                    "decay_rate": 0.045},
     duration_s=60.0,
     controller_hz=60.0,
 )

@@ -20,13 +20,18 @@ def assert_stable_inside_limits(row: Mapping[str, Any], *, position: float = POS
         assert v["rate_limited_fraction"] <= rate, (row["flight_point"], name, v)
 
 
-def fly_scenario_point(name: str, point: str, out: Path, *, method: str, seed: int,
-                       duration_s: float = 30.0) -> dict[str, Any]:
-    """One flight point of a shipped scenario, flown with ``method`` (the scenario's options it takes): its row."""
+def fly_scenario_point(name: str, point: str, out: Path, *, method: str, seed: int, duration_s: float = 30.0,
+                       options: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """One flight point of a shipped scenario, flown with ``method`` (the scenario's options it takes, updated with
+    ``options``): its row."""
+    from dataclasses import replace
+
     from flightsmc.catalogue import load_scenario
     from flightsmc.scenario import run_scenario
 
     spec = load_scenario(name).SPEC
+    if options:
+        spec = replace(spec, design_options=dict(spec.design_options) | dict(options))
     row, = run_scenario(spec, out=out, duration_s=duration_s, flight_points=[point], seed=seed, quiet=True,
                         method=method)["runs"]
     return row

@@ -100,3 +100,18 @@ def test_user_errors_exit_2_without_traceback(tmp_path, capsys, setup, args, mes
     assert status == 2, err
     assert message in err
     assert "Traceback" not in err and err.count("\n") == 1
+
+
+@pytest.mark.jsbsim
+def test_design_sensor_noise_reaches_the_flight_tuning(tmp_path, capsys):
+    # --sensor-noise is the flight tuning's sensor_noise: an output the plant does not measure is refused by the
+    # tuning (not skipped), and a malformed assignment by the parser; both exit 2 without a traceback.
+    from flightsmc.flight.linearise import linearise
+    from flightsmc.flight.trim import trim
+
+    t = linearise(trim("f16", "mach=0.30,alt_ft=5000"), "longitudinal_att").save(tmp_path / "t.json")
+    for noise, message in (("Vt=0.3", "sensor_noise: ['Vt'] are not measured outputs"), ("q", "--sensor-noise")):
+        status = main(["design", str(t), "--method", "observer", "--sensor-noise", noise,
+                       "-o", str(tmp_path / "d.json")])
+        err = capsys.readouterr().err
+        assert status == 2 and message in err and "Traceback" not in err, err

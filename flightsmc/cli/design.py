@@ -66,6 +66,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
                                turbulence=args.turbulence,
                                output_scale=parse_assignments(args.output_scale, "--output-scale") or None,
                                complementary=parse_assignments(args.complementary, "--complementary") or None,
+                               sensor_noise=parse_assignments(args.sensor_noise, "--sensor-noise") or None,
                                flight_tuning=False if args.no_flight_tuning else None)
         design.save(staged.path(args.output))
     print(f"method: {design.method} - {design.info.get('reason', '')}")
@@ -220,6 +221,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--output-scale", dest="output_scale", metavar="OUT=RMS[,OUT=RMS]",
                    help="acceptable RMS of outputs in that turbulence, e.g. theta=0.005,V=1.5 "
                         "(sets each loop's bandwidth)")
+    p.add_argument("--sensor-noise", dest="sensor_noise", metavar="OUT=RMS[,OUT=RMS]",
+                   help="white sensor noise the flight tuning charges the law for, e.g. q=0.001,theta=0.001,V=0.2 "
+                        "(default: none, or 2 %% of each output's typical command for the compensator)")
     p.add_argument("--complementary", metavar="OUT=RAD_S", help="read an airspeed output through a complementary "
                    "filter of this crossover, e.g. V=0.1 (gusts are not chased)")
     p.add_argument("--no-flight-tuning", dest="no_flight_tuning", action="store_true",

@@ -182,9 +182,9 @@ class ObserverOptions(FlightTuningOptions):
         in ``info["complementary"]`` and the flight runners apply it.
     sensor_noise : mapping, optional
         RMS of the white noise on each measured output (``{"theta": 0.0005}``) that the flight tuning
-        charges the law for (:class:`~flightsmc.flight_tuning.FlightObjective`); None charges
-        :func:`~flightsmc.flight_tuning.default_sensor_noise` (2 % of each output's typical command), ``{}``
-        none.
+        charges the law for (:class:`~flightsmc.flight_tuning.FlightObjective`). None: no noise (unlike the
+        compensator, whose tuning charges :func:`~flightsmc.flight_tuning.default_sensor_noise`): a design that
+        departs tuned noise-free can name that noise (the c172x's longitudinal channel, see the README).
     boundary_sigmas : float
         With flight tuning and ``delta`` unset, δ is this many times the predicted RMS of ‖σ‖ in the
         design turbulence (and K_γ = g δ keeps the tuned injection gain g): turbulence then stays in the
@@ -433,7 +433,7 @@ def _flight_tuned(triple: DesignTriple, an: Any, rf: RegularForm, opts: Observer
         return None
     if not has_flight_condition(triple):
         return None  # a thesis example: the region-based design stands
-    problem, others = tuning_problems(triple, opts, noise_default=True)
+    problem, others = tuning_problems(triple, opts)
     M, g = first.matrices, first.gains
     region = PoleRegion(**first.info["region"])
     obs_region = PoleRegion(**first.info["observer_region"])
