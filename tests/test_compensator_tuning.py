@@ -73,13 +73,13 @@ def test_the_static_design_embedded_as_a_first_compensator_flies_the_static_loop
     from flightsmc.flight_tuning import tuning_problems
     from flightsmc.robust import DEFAULT_REGION
     from flightsmc.sampled import linearise_law
-    from flightsmc.smc.compensator import _tuned_static_start
+    from flightsmc.smc.compensator import tuned_static_start
     from flightsmc.smc.static import StaticOptions, design_static
 
     triple = linearise(trim("f16", "mach=0.30,alt_ft=5000"), "lateral_full")
     cf = canonical_form(triple.A, triple.B, triple.C)
     opts = CompensatorOptions(order=1)
-    start = _tuned_static_start(triple, cf, 1, opts, DEFAULT_REGION)
+    start = tuned_static_start(triple, cf, 1, opts, DEFAULT_REGION)
     assert start is not None and start[0] == "the flight-tuned static design"
     _, K_hat, K2, Kc2, D2, beta, gamma = start
     g = compensator_gains(triple.A, triple.B, triple.C, cf, K_hat, K2, Kc2, D2, beta=beta, gamma=gamma, alpha=0.0,

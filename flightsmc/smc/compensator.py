@@ -75,6 +75,7 @@ __all__ = [
     "CompensatorSMCLaw",
     "minimal_order",
     "split_gain",
+    "tuned_static_start",
     "augmented_working_triple",
     "augmented_plant",
     "reduced_matrix",
@@ -558,7 +559,7 @@ def design_compensator(triple: DesignTriple, options: CompensatorOptions | None 
     )
 
 
-def _tuned_static_start(triple: DesignTriple, cf: CanonicalForm, q: int, opts: CompensatorOptions,
+def tuned_static_start(triple: DesignTriple, cf: CanonicalForm, q: int, opts: CompensatorOptions,
                         region: PoleRegion) -> tuple | None:
     """The flight-tuned static design (Chapter 4, the same region, rate and tuning options) embedded as a first
     compensator design: K̂1 = [K1 0; 0 H̃1] with its surface K = T_m'[K1; K2], D2 = 0 and its β and rates γ. The
@@ -604,7 +605,7 @@ def _flight_tuning(triple: DesignTriple, cf: CanonicalForm, q: int, real: Mappin
     gamma0 = float(np.max(reach["gamma"])) if np.size(reach["gamma"]) else 0.0
     firsts = [("the thesis design", real["K_hat"], real["K2"], real["Kc2"], real["D2"], float(reach.get("beta", 0.0)),
                np.full(cf.m, gamma0 or 1.0))]
-    embedded = _tuned_static_start(triple, cf, q, opts, region)
+    embedded = tuned_static_start(triple, cf, q, opts, region)
     if embedded is not None:
         firsts.append(embedded)
     best = None
