@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from reference_systems import thesis_triple
 
 from flightsmc.canonical import canonical_form
@@ -30,17 +32,18 @@ def _surface_response(g, C, w):
     return g.F_t[:, :q] @ np.linalg.solve(1j * w * np.eye(q) - g.H, g.D) + g.F
 
 
-def test_balanced_coordinates_move_no_pole_and_no_surface_but_scale_F_c_to_the_output_part():
-    # Thesis §5.5.1's triple (q = 1) with a gain K̂1 whose compensator column is far off scale (K_c ~ 1e3, what
-    # an unconstrained search drifted to on the F-16's lateral channel).
-    triple = thesis_triple("thesis-5.5.1")
-    d = design_compensator(triple, CompensatorOptions(controller_hz=None))
-    cf = canonical_form(triple.A, triple.B, triple.C)
+@settings(max_examples=25, deadline=None)
+@given(log_scale=st.floats(-4.0, 4.0), seed=st.integers(0, 2**16))
+def test_balanced_coordinates_move_no_pole_and_no_surface_but_scale_F_c_to_the_output_part(log_scale, seed):
+    # Thesis §5.5.1's triple (q = 1) with its gain K̂1 perturbed and its compensator column put off scale by
+    # 10^log_scale (an unconstrained search drifted to |K_c| ~ 1e3 on the F-16's lateral channel).
+    triple, d, cf = _example_5_5_1()
     q, mp, pm = d.info["order"], cf.m_prime, cf.p - cf.m
-    K_hat = np.asarray(d.info["K_hat"], float).copy()
-    K_hat[:mp, pm:] *= 1e3
+    rng = np.random.default_rng(seed)
+    K_hat = np.asarray(d.info["K_hat"], float) * (1.0 + 0.2 * rng.standard_normal((mp + q, pm + q)))
+    K_hat[:mp, pm:] *= 10.0 ** log_scale
     K2, Kc2 = np.asarray(d.info["K2"], float), np.asarray(d.info["K_c2"], float).reshape(cf.m - mp, q)
-    D2 = np.asarray(d.matrices["D_2"], float)
+    D2 = np.asarray(d.matrices["D_2"], float) + 0.1 * rng.standard_normal((q, cf.m))
     F2 = np.linalg.inv(cf.B2)
     K_hat_b, Kc2_b, D2_b = balanced(cf, triple.C, K_hat, K2, Kc2, D2, F2)
     before = compensator_gains(triple.A, triple.B, triple.C, cf, K_hat, K2, Kc2, D2, beta=0.3, gamma=np.ones(cf.m),
@@ -49,20 +52,33 @@ def test_balanced_coordinates_move_no_pole_and_no_surface_but_scale_F_c_to_the_o
                               gamma=np.ones(cf.m), alpha=0.0, F2=F2)
     # The compensator's poles, the augmented sliding motion (eq. 5.10-5.12) and the surface it makes of y.
     np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(after.H)),
-                               np.sort_complex(np.linalg.eigvals(before.H)), rtol=1e-9)
+                               np.sort_complex(np.linalg.eigvals(before.H)), rtol=1e-9, atol=1e-12)
 
-    def sliding(K_hat_, Kc2_, g):
-        K1, Kc1, D1t, H1t = split_gain(K_hat_, mp, pm)
+    def sliding(K_hat_, g):
+        _, _, D1t, H1t = split_gain(K_hat_, mp, pm)
         return np.sort_complex(np.linalg.eigvals(reduced_matrix(cf, g.K, g.K_c, D1t, H1t)))
 
-    np.testing.assert_allclose(sliding(K_hat_b, Kc2_b, after), sliding(K_hat, Kc2, before), rtol=1e-7, atol=1e-9)
+    scale = max(1.0, float(np.max(np.abs(sliding(K_hat, before)))))
+    np.testing.assert_allclose(sliding(K_hat_b, after), sliding(K_hat, before), rtol=1e-6, atol=1e-9 * scale)
     for w in (0.01, 0.3, 3.0, 30.0):
-        np.testing.assert_allclose(_surface_response(after, triple.C, w), _surface_response(before, triple.C, w),
-                                   rtol=1e-9, atol=1e-12)
-    # The new scale: each column of F_c has the norm of FC, where before it was ~1e3 times off.
+        ref = _surface_response(before, triple.C, w)
+        np.testing.assert_allclose(_surface_response(after, triple.C, w), ref, rtol=1e-8,
+                                   atol=1e-10 * float(np.max(np.abs(ref))))
+    # The new scale: each column of F_c has the norm of FC.
     FC = np.linalg.norm(after.F @ triple.C, 2)
-    np.testing.assert_allclose(np.linalg.norm(after.F_t[:, :q], axis=0), FC, rtol=1e-12)
-    assert np.linalg.norm(before.F_t[:, :q]) > 100 * FC
+    np.testing.assert_allclose(np.linalg.norm(after.F_t[:, :q], axis=0), FC, rtol=1e-10)
+
+
+_CACHE: dict[str, tuple] = {}
+
+
+def _example_5_5_1():
+    """(triple, thesis design, canonical form) of §5.5.1, made once."""
+    if "5.5.1" not in _CACHE:
+        triple = thesis_triple("thesis-5.5.1")
+        d = design_compensator(triple, CompensatorOptions(controller_hz=None))
+        _CACHE["5.5.1"] = (triple, d, canonical_form(triple.A, triple.B, triple.C))
+    return _CACHE["5.5.1"]
 
 
 @pytest.mark.jsbsim
