@@ -109,10 +109,12 @@ def ideal_trajectory(model: IdealModel | None, commands: Sequence[Command], T: f
     return R, X_m @ model.C.T, X_m @ model.L_x.T + R @ model.L_r.T
 
 
-def default_ideal_model(triple: Any, cfg: FlightConfig, ac: Aircraft) -> IdealModel | None:
+def default_ideal_model(triple: Any, cfg: FlightConfig, ac: Aircraft,
+                        tracked: Sequence[str] | None = None) -> IdealModel | None:
     """The ideal model :func:`fly` follows when given none (``None`` without commands).
 
-    :func:`~flightsmc.ideal_model.lqr_ideal_model` of ``triple`` tracking :func:`tracked_outputs`, its
+    :func:`~flightsmc.ideal_model.lqr_ideal_model` of ``triple`` tracking ``tracked`` (default
+    :func:`tracked_outputs`, which may build trial ideal models to choose them), its
     inputs scaled by a quarter of their range on ``ac``, the demand seen through the command lag
     ``cfg.command_lag_s``. A campaign builds it from the flown point's own triple, so that every
     controller flown there follows one reference.
@@ -124,7 +126,7 @@ def default_ideal_model(triple: Any, cfg: FlightConfig, ac: Aircraft) -> IdealMo
     """
     if not cfg.commands:
         return None
-    model = lqr_ideal_model(triple, tracked_outputs(triple, cfg),
+    model = lqr_ideal_model(triple, tuple(tracked) if tracked is not None else tracked_outputs(triple, cfg),
                             input_scale={n: 0.25 * (ac.inputs[n].max - ac.inputs[n].min) for n in triple.inputs})
     if cfg.command_lag_s > 0:
         model = model.with_command_lag(cfg.command_lag_s)
@@ -160,7 +162,7 @@ def prepare_flight(design: SMCDesign, trim_point: TrimPoint, cfg: FlightConfig, 
     frames = controller_frames(cfg.controller_hz, trim_point.dt_s, SimulationError)
     T = frames * trim_point.dt_s
     tracked = tracked_outputs(triple, cfg)
-    model = ideal_model if ideal_model is not None else default_ideal_model(triple, cfg, ac)
+    model = ideal_model if ideal_model is not None else default_ideal_model(triple, cfg, ac, tracked)
     if model is not None:
         _check_commands_tracked(model, cfg)
     n_steps = int(round(cfg.duration_s / T))
