@@ -96,10 +96,10 @@ def test_the_static_design_embedded_as_a_first_compensator_flies_the_static_loop
     cf = canonical_form(triple.A, triple.B, triple.C)
     opts = CompensatorOptions(order=1)
     start = tuned_static_start(triple, cf, 1, opts, DEFAULT_REGION)
-    assert start is not None and start[0] == "the flight-tuned static design"
-    _, K_hat, K2, Kc2, D2, beta, gamma = start
-    g = compensator_gains(triple.A, triple.B, triple.C, cf, K_hat, K2, Kc2, D2, beta=beta, gamma=gamma, alpha=0.0,
-                          F2=np.linalg.inv(cf.B2))
+    assert start is not None and start.label == "the flight-tuned static design"
+    assert np.all(start.K_hat[: cf.m_prime, cf.p - cf.m:] == 0) and np.all(start.D2 == 0)  # K_c = 0, D2 = 0
+    g = compensator_gains(triple.A, triple.B, triple.C, cf, start.K_hat, start.K2, start.K_c2, start.D2,
+                          beta=start.beta, gamma=start.gamma, alpha=0.0, F2=np.linalg.inv(cf.B2))
     loop = compensator_loop(triple.B, triple.C, g, 1 / 60)
     from flightsmc.flight_tuning import default_sensor_noise
 

@@ -73,6 +73,7 @@ from .static import StaticOptions, closed_loop_matrix, design_N, reachability_ma
 __all__ = [
     "CompensatorOptions",
     "CompensatorSMCLaw",
+    "FirstDesign",
     "minimal_order",
     "split_gain",
     "tuned_static_start",
@@ -559,8 +560,35 @@ def design_compensator(triple: DesignTriple, options: CompensatorOptions | None 
     )
 
 
+@dataclass(frozen=True)
+class FirstDesign:
+    """A first compensator design the flight tuning starts from.
+
+    Attributes
+    ----------
+    label : str
+        Where it comes from (``info["flight_tuning"]["start"]`` names the one kept).
+    K_hat, K2, K_c2, D2 : ndarray
+        K̂1 of eq. 5.13, the free blocks of eq. 4.60 and D2 of eq. 5.11 (held by the tuning).
+    D2_how : str
+        How D2 was chosen (``info["D2_choice"]``).
+    beta : float
+    gamma : (m,) ndarray
+        The reaching parameters to start from (:func:`~flightsmc.smc.static_tuning.reaching_N`).
+    """
+
+    label: str
+    K_hat: np.ndarray
+    K2: np.ndarray
+    K_c2: np.ndarray
+    D2: np.ndarray
+    D2_how: str
+    beta: float
+    gamma: np.ndarray
+
+
 def tuned_static_start(triple: DesignTriple, cf: CanonicalForm, q: int, opts: CompensatorOptions,
-                        region: PoleRegion) -> tuple | None:
+                        region: PoleRegion) -> FirstDesign | None:
     """The flight-tuned static design (Chapter 4, the same region, rate and tuning options) embedded as a first
     compensator design: K̂1 = [K1 0; 0 H̃1] with its surface K = T_m'[K1; K2], D2 = 0 and its β and rates γ. The
     compensator then leaves the loop as the static law flies it (x_c is observed by nothing), so its tuning starts
@@ -585,16 +613,18 @@ def tuned_static_start(triple: DesignTriple, cf: CanonicalForm, q: int, opts: Co
     K_hat = _static_embedding(cf, q, region, opts.seed, K1=K12[: cf.m_prime])
     if K_hat is None:
         return None
-    return ("the flight-tuned static design", K_hat, K12[cf.m_prime:], np.zeros((cf.m - cf.m_prime, q)),
-            np.zeros((q, cf.m)), float(tuning["beta"]), np.asarray(tuning["gamma"], float))
+    return FirstDesign("the flight-tuned static design", K_hat, K12[cf.m_prime:], np.zeros((cf.m - cf.m_prime, q)),
+                       np.zeros((q, cf.m)), "D2 = 0: the flight-tuned static design embedded (K_c = 0, H = H1_tilde)",
+                       float(tuning["beta"]), np.asarray(tuning["gamma"], float))
 
 
 def _flight_tuning(triple: DesignTriple, cf: CanonicalForm, q: int, real: Mapping[str, Any],
                    opts: CompensatorOptions, region: PoleRegion, comp_region: PoleRegion) -> dict[str, Any] | None:
-    """K̂1, K2, K_c2, β, γ and δ refined for flight (:mod:`flightsmc.smc.compensator_tuning`) from the realised
-    first design ``real``, or None when the triple has no flight condition or the tuning is off."""
+    """K̂1, K2, K_c2, D2, β, γ and δ refined for flight (:mod:`flightsmc.smc.compensator_tuning`) from the realised
+    first design ``real`` and from :func:`tuned_static_start`, the better kept; None when the triple has no flight
+    condition or the tuning is off."""
     from ..flight_tuning import INFEASIBLE, has_flight_condition, plant_labels, tuning_problems
-    from .compensator_tuning import compensator_gains, compensator_loop, tune_compensator
+    from .compensator_tuning import boundary_delta, tune_compensator
 
     if not opts.flight_tuning or opts.tuning_evals == 0 or opts.controller_hz is None:
         return None
@@ -603,39 +633,33 @@ def _flight_tuning(triple: DesignTriple, cf: CanonicalForm, q: int, real: Mappin
     problem, others = tuning_problems(triple, opts, noise_default=True)
     reach = real["reach"]
     gamma0 = float(np.max(reach["gamma"])) if np.size(reach["gamma"]) else 0.0
-    firsts = [("the thesis design", real["K_hat"], real["K2"], real["Kc2"], real["D2"], float(reach.get("beta", 0.0)),
-               np.full(cf.m, gamma0 or 1.0))]
+    firsts = [FirstDesign("the thesis design", real["K_hat"], real["K2"], real["Kc2"], real["D2"], real["D2_how"],
+                          float(reach.get("beta", 0.0)), np.full(cf.m, gamma0 or 1.0))]
     embedded = tuned_static_start(triple, cf, q, opts, region)
     if embedded is not None:
         firsts.append(embedded)
     best = None
-    for label, K_hat0, K2_0, Kc2_0, D2_0, beta0, gamma0_v in firsts:
+    for first in firsts:
         result = tune_compensator(
-            problem, cf, q, K_hat0, K2_0, Kc2_0, D2_0, alpha=opts.alpha, gamma0=gamma0_v, beta0=beta0, region=region,
-            compensator_region=comp_region, max_pole=opts.max_pole, K_g=opts.K_g, K_a=opts.K_a, delta=opts.delta,
-            boundary_sigmas=opts.boundary_sigmas, evals=opts.tuning_evals, restarts=opts.tuning_restarts,
-            others=others)
-        J = result[-1]["cost"]
-        J = INFEASIBLE if J is None else float(J)
+            problem, cf, q, first.K_hat, first.K2, first.K_c2, first.D2, alpha=opts.alpha, gamma0=first.gamma,
+            beta0=first.beta, region=region, compensator_region=comp_region, max_pole=opts.max_pole, K_g=opts.K_g,
+            K_a=opts.K_a, delta=opts.delta, boundary_sigmas=opts.boundary_sigmas, evals=opts.tuning_evals,
+            restarts=opts.tuning_restarts, others=others)
+        J = INFEASIBLE if result.report["cost"] is None else float(result.report["cost"])
         if best is None or J < best[0]:
-            best = (J, label, result)
+            best = (J, first, result)
     assert best is not None
-    K_hat, K2, Kc2, D2, F2, beta, gamma, report = best[2]
-    report["start"] = best[1]
-    report["starts"] = [f[0] for f in firsts]
-    g = compensator_gains(triple.A, triple.B, triple.C, cf, K_hat, K2, Kc2, D2, beta=beta, gamma=gamma,
-                          alpha=opts.alpha, F2=F2)
-    loop = compensator_loop(triple.B, triple.C, g, problem.T)
-    delta = opts.delta
-    if delta is None:
-        s_rms = problem.signal_rms(loop, g.F, g.F_t[:, :g.H.shape[0]])
-        delta = max(opts.boundary_sigmas * s_rms, 1e-9)
-        report["delta_rule"] = f"delta = {opts.boundary_sigmas:g} x predicted RMS of ||s|| ({s_rms:.4g})"
+    _, first, tuned = best
+    report = tuned.report | {"start": first.label, "starts": [f.label for f in firsts]}
+    delta = boundary_delta(problem, tuned.gains, tuned.loop, opts.delta, opts.boundary_sigmas)
+    if opts.delta is None:
+        report["delta_rule"] = (f"delta = {opts.boundary_sigmas:g} x predicted RMS of ||s|| "
+                                f"({delta / opts.boundary_sigmas:.4g})")
     if opts.tuning_plants:
         report["plants"] = plant_labels(opts.tuning_plants)
-    return {"K_hat": K_hat, "K2": K2, "K_c2": Kc2, "beta": beta, "gamma": gamma, "D2": D2, "F2": F2,
-            "D2_how": real["D2_how"], "spectral_radius": problem.spectral_radius(loop), "delta": float(delta),
-            "report": report}
+    return {"K_hat": tuned.K_hat, "K2": tuned.K2, "K_c2": tuned.K_c2, "beta": tuned.beta, "gamma": tuned.gamma,
+            "D2": tuned.D2, "F2": tuned.F2, "D2_how": first.D2_how, "delta": delta, "report": report,
+            "spectral_radius": problem.spectral_radius(tuned.loop)}
 
 
 @dataclass(frozen=True)

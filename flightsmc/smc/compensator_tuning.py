@@ -35,7 +35,8 @@ from .compensator import augmented_plant, augmented_working_triple, split_gain
 from .laws import StaticSMCLaw, reaching_k
 from .static_tuning import reaching_N
 
-__all__ = ["CompensatorGains", "balanced", "compensator_gains", "compensator_loop", "tune_compensator"]
+__all__ = ["CompensatorGains", "TunedCompensator", "balanced", "boundary_delta", "compensator_gains",
+           "compensator_loop", "tune_compensator"]
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,38 @@ class CompensatorGains:
     C_t: np.ndarray
     N: np.ndarray
     G_l: np.ndarray
+
+
+@dataclass(frozen=True)
+class TunedCompensator:
+    """What :func:`tune_compensator` found.
+
+    Attributes
+    ----------
+    K_hat, K2, K_c2, D2 : ndarray
+        In the :func:`balanced` compensator coordinates.
+    F2 : ndarray
+        The surface scaling of eq. 4.31, B2⁻¹ (FCB = I: one surface component, and one reaching rate, per input).
+    beta : float
+    gamma : (m,) ndarray
+    gains : CompensatorGains
+        The matrices these give.
+    loop : DiscreteLoop
+        Their sampled loop inside the boundary layer without the switching term (:func:`compensator_loop`).
+    report : dict
+        ``cost_initial``, ``cost``, ``evaluations``, ``gamma``, ``beta`` and the predicted response of ``loop``.
+    """
+
+    K_hat: np.ndarray
+    K2: np.ndarray
+    K_c2: np.ndarray
+    D2: np.ndarray
+    F2: np.ndarray
+    beta: float
+    gamma: np.ndarray
+    gains: CompensatorGains
+    loop: DiscreteLoop
+    report: dict
 
 
 def compensator_gains(A: np.ndarray, B: np.ndarray, C: np.ndarray, cf: CanonicalForm, K_hat: np.ndarray,
@@ -109,6 +142,16 @@ def balanced(cf: CanonicalForm, C: np.ndarray, K_hat: np.ndarray, K2: np.ndarray
     return (np.block([[K1, Kc1 @ S], [S_inv @ D1t, S_inv @ H1t @ S]]), Kc2 @ S, S_inv @ D2)
 
 
+def boundary_delta(problem: TuningProblem, g: CompensatorGains, loop: DiscreteLoop, delta: float | None,
+                   boundary_sigmas: float) -> float:
+    """δ of eq. 2.33 as the design sets it: ``delta``, or ``boundary_sigmas`` times the predicted RMS of
+    ‖s‖ = ‖F y + F_c x_c‖ in the design turbulence (at least 1e-9)."""
+    if delta is not None:
+        return float(delta)
+    s_rms = problem.signal_rms(loop, g.F, g.F_t[:, :g.H.shape[0]])
+    return max(boundary_sigmas * s_rms, 1e-9)
+
+
 def compensator_loop(B: np.ndarray, C: np.ndarray, g: CompensatorGains, T: float, kappa: float = 0.0) -> DiscreteLoop:
     """The law of eq. 5.20 inside its boundary layer as the runners step it: u = -(FCB)⁻¹ (G_l + κ F̃) [x_c; y]
     with κ = ρ(0)/δ the switching term's gain at s = 0 (eq. 5.21, 2.33), x_c by one Heun step of
@@ -123,8 +166,7 @@ def tune_compensator(problem: TuningProblem, cf: CanonicalForm, q: int, K_hat0: 
                      Kc2_0: np.ndarray, D2: np.ndarray, *, alpha: float, gamma0: float | np.ndarray, beta0: float,
                      region: PoleRegion, compensator_region: PoleRegion, max_pole: float, K_g: float,
                      K_a: float, delta: float | None, boundary_sigmas: float, evals: int = 1500,
-                     restarts: int = 0, others: Sequence[TuningProblem] = ()
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float, np.ndarray, dict]:
+                     restarts: int = 0, others: Sequence[TuningProblem] = ()) -> TunedCompensator:
     """Refine K̂1, K2, K_c2 (when they act), β and the rates γ from a first design (Powell's method on the flight
     cost, ``evals`` evaluations and half as many per restart: deterministic). The law is scored on ``problem``'s
     plant and on each of ``others``, the costs added.
@@ -138,26 +180,17 @@ def tune_compensator(problem: TuningProblem, cf: CanonicalForm, q: int, K_hat0: 
 
     Returns
     -------
-    K_hat, K2, K_c2, D2 : ndarray
-        In the :func:`balanced` compensator coordinates.
-    F2 : ndarray
-        The surface scaling of eq. 4.31, B2⁻¹ (FCB = I: one surface component, and one reaching rate, per input).
-    beta : float
-    gamma : (m,) ndarray
-    report : dict
-        ``cost_initial``, ``cost``, ``evaluations``, ``gamma``, ``beta`` and the predicted response of the
-        tuned loop.
+    TunedCompensator
     """
     t = problem.triple
     A, B, C = t.A, t.B, t.C
     m = B.shape[1]
 
-    def boundary_gain(g: CompensatorGains, C: np.ndarray, B: np.ndarray, loop: DiscreteLoop) -> float:
-        """κ = ρ(0)/δ of the law (eq. 4.80 with F̃C̃), δ given or ``boundary_sigmas`` × the predicted RMS of ‖s‖."""
+    def boundary_gain(g: CompensatorGains, loop: DiscreteLoop) -> float:
+        """κ = ρ(0)/δ of the law (eq. 4.80 with F̃C̃) and δ of :func:`boundary_delta`."""
         law = StaticSMCLaw.from_surface(g.F_t, g.G_l, g.F_t @ g.C_t, g.F @ C @ B, {"K_a": K_a, "K_g": K_g},
                                         default_delta=1.0)
-        d = delta if delta is not None else boundary_sigmas * problem.signal_rms(loop, g.F, g.F_t[:, :g.H.shape[0]])
-        return law.rho(np.zeros(g.F_t.shape[1])) / max(d, 1e-9)
+        return law.rho(np.zeros(g.F_t.shape[1])) / boundary_delta(problem, g, loop, delta, boundary_sigmas)
 
     F2 = np.linalg.inv(cf.B2)  # FCB = I: one surface component, and one reaching rate, per input
     A1h, B1h, C1h = augmented_working_triple(cf, q)
@@ -194,7 +227,7 @@ def tune_compensator(problem: TuningProblem, cf: CanonicalForm, q: int, K_hat0: 
             # The other end of the boundary layer's sector: the switching term's gain κ = ρ(0)/δ at s = 0, with
             # δ as the design will set it. A surface with a large compensator gain K_c has a large ‖F̃C̃‖, so a
             # large ρ(0) and κ: the sampled loop a design is verified on, and flies.
-            kappa = boundary_gain(g, C, B, loop)
+            kappa = boundary_gain(g, loop)
             loops = [loop, compensator_loop(B, C, g, problem.T, kappa)]
         except (np.linalg.LinAlgError, DesignError):
             return INFEASIBLE
@@ -211,5 +244,6 @@ def tune_compensator(problem: TuningProblem, cf: CanonicalForm, q: int, K_hat0: 
     K_hat, K2, Kc2, beta, gamma = unpack(x)
     K_hat, Kc2, D2 = balanced(cf, C, K_hat, K2, Kc2, D2, F2)
     g = compensator_gains(A, B, C, cf, K_hat, K2, Kc2, D2, beta=beta, gamma=gamma, alpha=alpha, F2=F2)
-    return K_hat, K2, Kc2, D2, F2, beta, gamma, stages | {
-        "gamma": gamma.tolist(), "beta": beta, "predicted": problem.report(compensator_loop(B, C, g, problem.T))}
+    loop = compensator_loop(B, C, g, problem.T)
+    return TunedCompensator(K_hat=K_hat, K2=K2, K_c2=Kc2, D2=D2, F2=F2, beta=beta, gamma=gamma, gains=g, loop=loop,
+                            report=stages | {"gamma": gamma.tolist(), "beta": beta, "predicted": problem.report(loop)})
