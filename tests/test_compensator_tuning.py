@@ -10,6 +10,8 @@ flight in JSBSim at the c172x point that diverged is in ``test_flight_tuning.py`
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -69,16 +71,12 @@ def test_balanced_coordinates_move_no_pole_and_no_surface_but_scale_F_c_to_the_o
     np.testing.assert_allclose(np.linalg.norm(after.F_t[:, :q], axis=0), FC, rtol=1e-10)
 
 
-_CACHE: dict[str, tuple] = {}
-
-
+@functools.cache
 def _example_5_5_1():
     """(triple, thesis design, canonical form) of §5.5.1, made once."""
-    if "5.5.1" not in _CACHE:
-        triple = thesis_triple("thesis-5.5.1")
-        d = design_compensator(triple, CompensatorOptions(controller_hz=None))
-        _CACHE["5.5.1"] = (triple, d, canonical_form(triple.A, triple.B, triple.C))
-    return _CACHE["5.5.1"]
+    triple = thesis_triple("thesis-5.5.1")
+    d = design_compensator(triple, CompensatorOptions(controller_hz=None))
+    return triple, d, canonical_form(triple.A, triple.B, triple.C)
 
 
 @pytest.mark.jsbsim
