@@ -7,12 +7,13 @@ injection gain. :class:`FlightObjective` scores a linear(ised) sampled loop the 
 engineer would judge it, Bryson-style:
 
     J = Σ_outputs (σ_y / ȳ)² + Σ_inputs [a² + b² + 100 (max(a - 1, 0)² + max(b - 1, 0)²)] + penalties,
-    a = 3 σ_u / h, b = 2 σ_u̇ / ṙ
+    a = k σ_u / h, b = 2 σ_u̇ / ṙ
 
 with σ the RMS in the design turbulence (:mod:`flightsmc.gusts`, light by default) plus the sensors' white
 noise when the objective states it (``sensor_noise``), ȳ the acceptable
-RMS of each output, h the input's headroom from trim to its nearer limit and ṙ its rate limit (so a
-3σ excursion stays inside the position limits and a 2σ rate inside the rate limit), and penalties
+RMS of each output, h the input's headroom from trim to its nearer limit, k = ``limit_sigmas`` (3 by
+default) and ṙ its rate limit (so a 3σ excursion stays inside the position limits and a 2σ rate inside
+the rate limit), and penalties
 when the simultaneous disk phase margin at the plant input falls below the target, when the
 controller's own dynamics are unstable, or when the sampled loop is not stable with the required
 decay. Everything is evaluated on the loop at the controller rate (plant by ZOH), so a fast design
@@ -43,7 +44,7 @@ __all__ = ["FlightObjective", "FlightTuningOptions",
 #: feasible cost, so that a search never prefers one.
 INFEASIBLE = 1e9
 
-#: Weight of a 3σ input excursion beyond its headroom, or a 2σ rate beyond its limit (a steep wall on
+#: Weight of a kσ input excursion beyond its headroom, or a 2σ rate beyond its limit (a steep wall on
 #: top of the quadratic cost of actuator use).
 LIMIT_WEIGHT = 100.0
 
@@ -87,6 +88,11 @@ class FlightObjective:
         into a departure with the campaign's noise). The outputs are scored without the noise.
         The integrators of integral action are taken to integrate the noise-free output (they
         low-pass it).
+    limit_sigmas : float
+        k of the module notes: the tuning keeps k times each input's predicted RMS inside its headroom.
+        3 by default; a larger k is a margin for a flight that uses more of an input than the linear
+        model predicts (the c172x's throttle 4 kt below its full-power level speed: 1.3 times the
+        prediction, measured in flight; its scenario asks 4).
     """
 
     turbulence: str = "light"
@@ -96,6 +102,7 @@ class FlightObjective:
     effectiveness: tuple[float, ...] = (1.0, 0.6)
     complementary: Mapping[str, float] | None = None
     sensor_noise: Mapping[str, float] | None = None
+    limit_sigmas: float = 3.0
 
     def __post_init__(self) -> None:
         if self.turbulence not in TURBULENCE_LEVELS:
@@ -104,6 +111,7 @@ class FlightObjective:
             raise DesignError(f"phase_margin_deg must be in (0, 90), got {self.phase_margin_deg!r}")
         if not self.effectiveness or not all(math.isfinite(g) and g > 0 for g in self.effectiveness):
             raise DesignError(f"effectiveness must be finite factors > 0, got {self.effectiveness!r}")
+        check_limit_sigmas(self.limit_sigmas)
         for name, sd in (self.sensor_noise or {}).items():
             if not (isinstance(sd, (int, float)) and math.isfinite(sd) and sd >= 0):
                 raise DesignError(f"sensor_noise of {name!r} must be a finite RMS >= 0, got {sd!r}")
@@ -284,7 +292,7 @@ class TuningProblem:
                 if r is None:
                     return INFEASIBLE
                 sy, su, sdu, _ = r
-                pos, rate = 3 * su / self.headroom, 2 * sdu / self.rate
+                pos, rate = self.objective.limit_sigmas * su / self.headroom, 2 * sdu / self.rate
                 over = np.sum(np.maximum(pos - 1.0, 0.0) ** 2) + np.sum(np.maximum(rate - 1.0, 0.0) ** 2)
                 J += float(np.sum((sy / self.y_scale) ** 2) + np.sum(pos**2) + np.sum(rate**2) + LIMIT_WEIGHT * over)
             _, pm = disk_margin_fast(self.loop_frequency_response(loop))
@@ -308,6 +316,7 @@ class TuningProblem:
                           "input_rates": dict(zip(t.inputs, sdu.tolist(), strict=True))}
             out["scales"] = {"outputs": dict(zip(t.outputs, self.y_scale.tolist(), strict=True)),
                              "headroom": dict(zip(t.inputs, self.headroom.tolist(), strict=True)),
+                             "limit_sigmas": self.objective.limit_sigmas,
                              "rate_limit": dict(zip(t.inputs, self.rate.tolist(), strict=True))}
         return out
 
@@ -394,6 +403,8 @@ class FlightTuningOptions:
         runners apply it.
     sensor_noise : mapping, optional
         RMS of the white noise on each measured output (``{"theta": 0.0005}``) the tuning charges the law for.
+    limit_sigmas : float
+        How many predicted RMS of each input the tuning keeps inside its headroom (:class:`FlightObjective`).
     """
 
     flight_tuning: bool = True
@@ -407,6 +418,14 @@ class FlightTuningOptions:
     boundary_sigmas: float = 3.0
     complementary: Any = field(default=None, compare=False)
     sensor_noise: Any = field(default=None, compare=False)
+    limit_sigmas: float = 3.0
+
+
+def check_limit_sigmas(k: Any) -> None:
+    """Raise DesignError unless ``k`` (``limit_sigmas``) is a finite number >= 1."""
+    if isinstance(k, bool) or not (isinstance(k, (int, float)) and math.isfinite(k) and k >= 1):
+        raise DesignError(f"limit_sigmas must be a finite number >= 1 (how many RMS of each input the tuning keeps "
+                          f"inside its headroom; 3 by default), got {k!r}")
 
 
 def input_limits_known(triple: DesignTriple) -> bool:
@@ -440,13 +459,14 @@ def _gain_db(alpha: float) -> float:
 
 
 def check_tuning_extras(opts: Any) -> None:
-    """Validate (and freeze) a design's ``tuning_restarts``, ``decay_rate``, ``effectiveness`` and
-    ``tuning_plants`` options."""
+    """Validate (and freeze) a design's ``tuning_restarts``, ``decay_rate``, ``effectiveness``, ``limit_sigmas``
+    and ``tuning_plants`` options."""
     if not (isinstance(opts.tuning_restarts, int) and 0 <= opts.tuning_restarts <= 20):
         raise DesignError(f"tuning_restarts must be an integer in [0, 20], got {opts.tuning_restarts!r}")
     rate = opts.decay_rate
     if rate is not None and not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
         raise DesignError(f"decay_rate must be > 0 1/s or None, got {rate!r}")
+    check_limit_sigmas(opts.limit_sigmas)
     object.__setattr__(opts, "effectiveness", tuple(opts.effectiveness))
     object.__setattr__(opts, "tuning_plants", tuple(opts.tuning_plants))
     if not all(isinstance(t, DesignTriple) for t in opts.tuning_plants):
@@ -483,7 +503,8 @@ def tuning_problems(triple: DesignTriple, opts: Any, *,
     inputs and outputs; states may add actuator lags; each with its flight condition), at
     ``opts.controller_hz`` with the objective a tuned design's options give (``turbulence``,
     ``output_scale``, ``complementary``, ``decay_rate`` through :func:`tuning_decay_rate`, ``sensor_noise``,
-    ``effectiveness``). ``noise_default``: ``sensor_noise`` None stands for :func:`default_sensor_noise`.
+    ``effectiveness``, ``limit_sigmas``). ``noise_default``: ``sensor_noise`` None stands for
+    :func:`default_sensor_noise`.
 
     Raises
     ------
@@ -494,7 +515,8 @@ def tuning_problems(triple: DesignTriple, opts: Any, *,
                                 complementary=opts.complementary,
                                 decay_rate=tuning_decay_rate(triple, opts.decay_rate),
                                 sensor_noise=default_sensor_noise(triple) if noise_default and opts.sensor_noise is None
-                                else opts.sensor_noise, effectiveness=opts.effectiveness)
+                                else opts.sensor_noise, effectiveness=opts.effectiveness,
+                                limit_sigmas=float(opts.limit_sigmas))
     hz = opts.controller_hz
     others = []
     for other in opts.tuning_plants:

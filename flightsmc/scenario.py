@@ -172,6 +172,7 @@ def fly_points(design: SMCDesign, ac: Any, trims: Sequence[Any], base: FlightCon
                seed: int = 0, controller: str = "python", say: Any = None) -> list[dict[str, Any]]:
     """Fly ``design`` from each trim point of ``trims`` with ``base`` (its turbulence seeded ``seed`` + i at
     the i-th point) and write ``<point>.rrd`` and ``<point>.metrics.json`` into ``out``; returns the rows.
+    Each run's recording, metrics and row give the seed it flew with (``seed`` + i).
 
     ``controller="jsbsim-xml"`` flies the design exported as a JSBSim system
     (:func:`~flightsmc.flight.jsbsim_runner.fly_jsbsim_xml`) instead of the Python law.
@@ -190,7 +191,8 @@ def fly_points(design: SMCDesign, ac: Any, trims: Sequence[Any], base: FlightCon
         raise SimulationError(f"controller must be 'python' or 'jsbsim-xml', got {controller!r}")
     rows = []
     for i, tp in enumerate(trims):
-        turb = None if base.turbulence is None else replace(base.turbulence, seed=seed + i)
+        run_seed = seed + i
+        turb = None if base.turbulence is None else replace(base.turbulence, seed=run_seed)
         cfg = replace(base, turbulence=turb)
         t1 = time.perf_counter()
         run = flyer(design, tp, cfg, aircraft=ac)
@@ -198,16 +200,16 @@ def fly_points(design: SMCDesign, ac: Any, trims: Sequence[Any], base: FlightCon
         stem = stem_of(tp.flight_point.label)
         design_point = design.triple.operating_point.get("flight_point")
         info = {"scenario": name, "aircraft": ac.name, "channel": design.triple.operating_point.get("channel"),
-                "design_point": design_point, "method": design.method, "seed": seed, "controller": controller}
+                "design_point": design_point, "method": design.method, "seed": run_seed, "controller": controller}
         where = "" if controller == "python" else f" · {controller}"
         title = f"{name} · {ac.name} · {design.method}{where} · {tp.flight_point.label}"
         rrd = write_recording(out / f"{stem}.rrd", run.record(title, info),
-                              recording_id=f"{name}-{design.method}-{controller}-{stem}-seed{seed}")
+                              recording_id=f"{name}-{design.method}-{controller}-{stem}-seed{run_seed}")
         metrics = dict(run.metrics) | {"flight_point": tp.flight_point.label, "design_point": design_point,
-                                       "method": design.method, "seed": seed, "wall_time_s": wall,
+                                       "method": design.method, "seed": run_seed, "wall_time_s": wall,
                                        "rrd": str(rrd)}
         write_json(out / f"{stem}.metrics.json", metrics, "metrics file")
-        rows.append(run_summary_row(run, rrd))
+        rows.append(run_summary_row(run, rrd) | {"seed": run_seed})
         say(f"[{name}] flew {tp.flight_point.label}: {run.end_reason} ({wall:.1f} s wall for {run.t[-1]:.0f} s)")
     return rows
 

@@ -9,6 +9,13 @@ channel, its surface gain and one reaching rate per channel tuned for light turb
 with the engine's identified 1.4 s lag on the throttle (at 120 KCAS the throttle trims at 0.88, 0.12
 below full power), the search restarted once from its optimum: a pitch-attitude doublet (2.3 deg) then an airspeed step
 (5 ft/s), tracked through an LQR ideal model (§7.3.1), the controller at 60 Hz against JSBSim's 120 Hz.
+Two tuning options are the c172x's own. The acceptable airspeed RMS is 4.5 ft/s (``output_scale``; the default
+2.5 ft/s is below what the gusts leave on this slow aircraft, 3.7-4.3 ft/s predicted at the three points), so the
+search does not spend the throttle on a target it cannot reach. And the tuning keeps four predicted RMS of each
+input inside its headroom (``limit_sigmas``, 3 by default): at 120 KCAS the flown throttle moves 1.3 times as much
+as the linear model predicts (0.051 against 0.039 RMS) and sits 0.03-0.04 above trim after the airspeed step. With
+the defaults the throttle was position-limited on 7.6 % of the steps at 120 KCAS (seed 2; 1.1-10.5 % over seeds
+2-11), with these on 4.2 % (0.1-4.2 %), the tracking RMS within 2 % of the defaults'.
 
 The c172x's elevator actuator has a 0.05 rad hysteresis (0.1246 of the normalised command), which no
 linear model holds; the runner writes the elevator through its inverse (the catalogue's ``backlash``,
@@ -16,7 +23,7 @@ linear model holds; the runner writes the elevator through its inverse (the cata
 pitch-attitude errors of 0.014-0.019 rad remained in calm air; with it 0.003-0.007. The LQG baseline still
 limit-cycles on the elevator's rate limit at 100 and 120 KCAS in turbulence. At 120 KCAS the aircraft is
 4 kt below its full-power level speed at 3000 ft (it does not trim at 125 KCAS), and the airspeed step with
-the gusts takes the throttle to its stop: the point is where the airspeed loop runs out of authority.
+the gusts takes the throttle near its stop: the point is where the airspeed loop runs out of authority.
 The channel with the identified engine lag (``longitudinal_att_engine``, tau = 1.4 s) models the airspeed
 better but its designs have diverged here: see the issue notes.
 
@@ -40,7 +47,8 @@ SPEC = ScenarioSpec(
     turbulence=Turbulence(kind="dryden", severity=3, windspeed_20ft_fps=15.0),
     design_options={"region": "re_max=-0.6,abs_max=6",
                     "tuning_points": ("vc_kts=80,alt_ft=3000", "vc_kts=120,alt_ft=3000"),
-                    "tuning_actuator_tau_s": {"throttle": 1.4}, "tuning_restarts": 1},
+                    "tuning_actuator_tau_s": {"throttle": 1.4}, "tuning_restarts": 1,
+                    "output_scale": {"V": 4.5}, "limit_sigmas": 4.0},
     duration_s=60.0,
     controller_hz=60.0,
 )

@@ -115,3 +115,11 @@ def test_design_sensor_noise_reaches_the_flight_tuning(tmp_path, capsys):
                        "-o", str(tmp_path / "d.json")])
         err = capsys.readouterr().err
         assert status == 2 and message in err and "Traceback" not in err, err
+    # --limit-sigmas is the tuning's k (flight_tuning's notes): below 1 the parser refuses it; given, the design
+    # records the k its prediction was scored with.
+    status = main(["design", str(t), "--method", "static", "--limit-sigmas", "0.5", "-o", str(tmp_path / "d.json")])
+    err = capsys.readouterr().err
+    assert status == 2 and "--limit-sigmas: expected a finite number" in err and "Traceback" not in err, err
+    assert main(["design", str(t), "--method", "static", "--limit-sigmas", "4", "-o", str(tmp_path / "d.json")]) == 0
+    saved = json.loads((tmp_path / "d.json").read_text())
+    assert saved["info"]["flight_tuning"]["predicted"]["scales"]["limit_sigmas"] == 4.0

@@ -96,16 +96,19 @@ def test_recording_matches_metrics(f16_runs):
 
 @pytest.mark.slow
 def test_recording_is_named_and_says_what_was_flown(f16_runs):
-    """Name and properties that tell several recordings apart (fly_points passes them)."""
+    """Name and properties that tell several recordings apart (fly_points passes them). Each says the seed its
+    turbulence flew with (the scenario's --seed 3 + the point's index), so that ``flightsmc fly --seed`` repeats it;
+    before, every recording said the first point's seed."""
     _, summary = f16_runs
     names = set()
-    for row in summary["runs"]:
+    for i, row in enumerate(summary["runs"]):
         props = read_properties(row["rrd"])
         run = props["run"]
         assert run["scenario"] == "f16_longitudinal" and run["aircraft"] == "f16"
         assert run["channel"] == "longitudinal_att" and run["design_point"] == "mach=0.3,alt_ft=5000"
         method = summary["method"]  # the scenario's design method (whichever the analysis picks)
-        assert run["flight_point"] == row["flight_point"] and run["method"] == method and run["seed"] == 3
+        assert run["flight_point"] == row["flight_point"] and run["method"] == method
+        assert run["seed"] == row["seed"] == 3 + i
         assert props["name"] == f"f16_longitudinal · f16 · {method} · {row['flight_point']}"
         assert props["metrics"]["tracking rms theta [deg]"] == pytest.approx(
             row["tracking_rms"]["theta"] * 180.0 / np.pi, rel=1e-12)
@@ -113,7 +116,7 @@ def test_recording_is_named_and_says_what_was_flown(f16_runs):
         names.add(props["name"])
         # The id says the method and controller too: an SMC and an LQG run of one point opened together stay
         # two recordings (the viewer merges recordings that share an id).
-        assert recording_id(row["rrd"]) == f"f16_longitudinal-{method}-python-{Path(row['rrd']).stem}-seed3"
+        assert recording_id(row["rrd"]) == f"f16_longitudinal-{method}-python-{Path(row['rrd']).stem}-seed{3 + i}"
     assert len(names) == len(summary["runs"])
 
 

@@ -254,6 +254,9 @@ def test_tuning_plants_must_be_the_same_channel_and_points_need_an_aircraft():
         design(triple, "static", decay_rate=0.0)
     with pytest.raises(DesignError, match=r"tuning_restarts must be an integer in \[0, 20\]"):
         design(triple, "static", tuning_restarts=50)
+    for k in (0.5, math.inf, True):
+        with pytest.raises(DesignError, match=r"limit_sigmas must be a finite number >= 1 .* got"):
+            design(triple, "static", limit_sigmas=k)
     with pytest.raises(DesignError, match="tuning_plants must be DesignTriple"):
         design(triple, "observer", tuning_plants=("mach=0.45,alt_ft=10000",))
     with pytest.raises(DesignError, match="tuning_actuator_tau_s applies to the plants of tuning_points"):
@@ -292,6 +295,24 @@ def test_tuning_points_are_linearised_with_their_lags_and_recorded_in_the_design
 
 
 @pytest.mark.jsbsim
+def test_limit_sigmas_is_the_k_of_the_position_term():
+    """J = ... + Σ_inputs a², a = k σ_u / h (flight_tuning's notes): away from the wall (every a < 1) raising k from 3
+    to 4 adds (16 - 9) Σ (σ_u / h)² per effectiveness factor scored, and nothing else (rtol 1e-9)."""
+    from flightsmc.flight.linearise import linearise
+    from flightsmc.flight.trim import trim
+    from flightsmc.methods import design
+
+    triple = linearise(trim("f16", "mach=0.30,alt_ft=5000"), "longitudinal_att")
+    loop = _loop(design(triple, "static", tuning_evals=100))
+    p3, p4 = (TuningProblem(triple, 60.0, FlightObjective(limit_sigmas=k)) for k in (3.0, 4.0))
+    used = [p3.turbulence_rms(loop, g)[1] / p3.headroom for g in p3.objective.effectiveness]
+    assert max(4.0 * float(np.max(u)) for u in used) < 1.0
+    extra = sum((16.0 - 9.0) * float(np.sum(u**2)) for u in used)
+    assert p4.cost([loop]) - p3.cost([loop]) == pytest.approx(extra, rel=1e-9)
+    assert p4.report(loop)["scales"]["limit_sigmas"] == 4.0
+
+
+@pytest.mark.jsbsim
 def test_default_sensor_noise_is_two_percent_of_each_measured_outputs_typical_command():
     from flightsmc.flight.linearise import linearise
     from flightsmc.flight.trim import trim
@@ -304,12 +325,12 @@ def test_default_sensor_noise_is_two_percent_of_each_measured_outputs_typical_co
     assert noise == pytest.approx({"q": 0.001, "V": 0.2, "theta": 0.001}, rel=1e-12)
 
 
-#: Where a tuned dynamic design failed before this stop, flown again: (scenario, method, design options added,
-#: output, RMS bound). The untuned compensator diverged on the c172x's lateral channel at 100 KCAS (roll rate
-#: 1.73 rad/s RMS); the observer design tuned without sensor noise holds the c172x's throttle at a stop on 54 % of
-#: the steps and departs at 100 KCAS (V error 58 ft/s RMS), and tuned with the compensator's default noise (the
-#: README's workaround) it flies. Measured in the 60 s scenario flights: roll rate 0.020 rad/s, aileron
-#: rate-limited 1 %; V 5.0 ft/s, theta 0.020 rad, no input limited.
+#: Where a tuned dynamic design failed, flown again: (scenario, method, design options added, output, RMS bound).
+#: The untuned compensator diverged on the c172x's lateral channel at 100 KCAS (roll rate 1.73 rad/s RMS); the
+#: observer design tuned without sensor noise (and with the scenario's options before it took limit_sigmas 4 and
+#: 4.5 ft/s) held the c172x's throttle at a stop on 54 % of the steps and departed at 100 KCAS (V error 58 ft/s
+#: RMS), and tuned with the compensator's default noise (the README's workaround) it flies. Measured in the 60 s
+#: scenario flights: roll rate 0.020 rad/s, aileron rate-limited 1 %; V 5.6 ft/s, theta 0.019 rad, no input limited.
 FAILED_BEFORE = [("c172x_lateral", "compensator", {}, "p", 0.05),
                  ("c172x_longitudinal", "observer", {"sensor_noise": {"q": 0.001, "theta": 0.001, "V": 0.2}}, "V",
                   10.0)]

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from flight_checks import POSITION_LIMITED_MAX, assert_stable_inside_limits
+from flight_checks import assert_stable_inside_limits
 
 from flightsmc.catalogue import load_scenario
 from flightsmc.scenario import run_scenario
@@ -38,16 +38,17 @@ def test_b737_longitudinal_flies_inside_the_limits_and_tracks_like_the_lqg(tmp_p
     assert all(r <= 1.2 for r in ratios.values()), ratios
 
 
-def test_c172x_longitudinal_flies_inside_the_limits_but_at_its_top_speed(tmp_path):
-    """80 and 100 KCAS meet the limits. At 120 KCAS, 4 kt below the c172x's full-power level speed, the throttle
-    is position-limited on 7.6 % of the steps (seed 2; 1.1-6.6 % on seeds 0, 3, 4, 5): the issue's 5 % is not met
-    there, and this test holds it at 10 % (the LQG: 15.6 %). The tracking is within 1.2 x the LQG's, which
-    limit-cycles on the elevator's rate limit at 100 and 120 KCAS."""
+def test_c172x_longitudinal_flies_inside_the_limits_up_to_its_top_speed(tmp_path):
+    """All three points meet the limits, 120 KCAS too: 4 kt below the c172x's full-power level speed, where the
+    throttle has 0.12 of travel above trim. Tuned with the defaults (3 predicted RMS inside the headroom, 2.5 ft/s
+    acceptable airspeed RMS) the throttle was position-limited there on 7.6 % of the steps (seed 2); the scenario
+    tunes with ``limit_sigmas`` 4 and 4.5 ft/s and measured 4.2 %. The LQG, for scale, is position-limited on more
+    than 10 % there and limit-cycles on the elevator's rate limit at 100 and 120 KCAS."""
     spec, smc, lqg = _pair("c172x_longitudinal", tmp_path)
     assert [r["flight_point"] for r in smc][-1] == "vc_kts=120,alt_ft=3000"
+    assert spec.design_options["limit_sigmas"] == 4.0
     for row in smc:
-        top = row["flight_point"] == "vc_kts=120,alt_ft=3000"
-        assert_stable_inside_limits(row, position=0.10 if top else POSITION_LIMITED_MAX)
+        assert_stable_inside_limits(row)
     ratios = _mean_ratios(spec, smc, lqg)
     assert all(r <= 1.2 for r in ratios.values()), ratios
     assert max(r["inputs"]["throttle"]["position_limited_fraction"] for r in lqg) > 0.10  # the baseline's, for scale

@@ -67,6 +67,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
                                output_scale=parse_assignments(args.output_scale, "--output-scale") or None,
                                complementary=parse_assignments(args.complementary, "--complementary") or None,
                                sensor_noise=parse_assignments(args.sensor_noise, "--sensor-noise") or None,
+                               limit_sigmas=args.limit_sigmas,
                                flight_tuning=False if args.no_flight_tuning else None)
         design.save(staged.path(args.output))
     print(f"method: {design.method} - {design.info.get('reason', '')}")
@@ -224,6 +225,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sensor-noise", dest="sensor_noise", metavar="OUT=RMS[,OUT=RMS]",
                    help="white sensor noise the flight tuning charges the law for, e.g. q=0.001,theta=0.001,V=0.2 "
                         "(default: none, or 2 %% of each output's typical command for the compensator)")
+    p.add_argument("--limit-sigmas", dest="limit_sigmas", metavar="K", type=cli_number(lo=1, hi=100),
+                   help="the flight tuning keeps K predicted RMS of each input inside its headroom (default 3; "
+                        "more where an input has little travel left above trim)")
     p.add_argument("--complementary", metavar="OUT=RAD_S", help="read an airspeed output through a complementary "
                    "filter of this crossover, e.g. V=0.1 (gusts are not chased)")
     p.add_argument("--no-flight-tuning", dest="no_flight_tuning", action="store_true",
