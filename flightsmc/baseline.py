@@ -28,9 +28,9 @@ Workman, *Digital Control of Dynamic Systems*, 3rd ed., §8.2.2):
 with python-control's predictor gain L = Φ L_c. Process noise w enters at the inputs (G = Γ),
 σ_w = ū: what the filter must explain is an input-sized disturbance moment or force (a gust, a
 trim change, a CG shift all act on the airframe like a control deflection); measurement noise
-σ_v = ȳ/10 (5 mrad, 1 ft/s): the outputs are trusted to a tenth of a typical command, so the filter
-follows the measured outputs closely and reconstructs the unmeasured states (α for the F-16's
-``longitudinal_att`` channel) from them. Overridable per signal (``process_noise``,
+σ_v = 0.3 ȳ (15 mrad, 3 ft/s; :data:`MEASUREMENT_NOISE_FRACTION`): the outputs are trusted to a third
+of a typical command, so the filter follows the measured outputs closely and reconstructs the unmeasured
+states (α for the F-16's ``longitudinal_att`` channel) from them. Overridable per signal (``process_noise``,
 ``measurement_noise``, standard deviations). The estimator is fed the input actually applied:
 when a limit clips, :meth:`LQGLaw.clipped` adds Γ·excess to x̄ (excess = demanded - applied plant
 input, which the error system received on top of u_e), so a saturated actuator does not corrupt
@@ -112,7 +112,7 @@ class LQGOptions:
     process_noise : mapping of input name to float, optional
         σ_w per input (default ū).
     measurement_noise : mapping of output name to float, optional
-        σ_v per output (default ȳ/10).
+        σ_v per output (default 0.3 ȳ, :data:`MEASUREMENT_NOISE_FRACTION`).
     """
 
     controller_hz: float = DEFAULT_CONTROLLER_HZ
@@ -192,7 +192,7 @@ def bryson_weights(triple: DesignTriple, options: LQGOptions) -> dict[str, Any]:
 
 def noise_covariances(triple: DesignTriple, options: LQGOptions, *, us: np.ndarray, ys: np.ndarray
                       ) -> dict[str, Any]:
-    """QN = diag(σ_w²) on the inputs (σ_w = ū) and RN = diag(σ_v²) (σ_v = ȳ/10), overridable per signal."""
+    """QN = diag(σ_w²) on the inputs (σ_w = ū) and RN = diag(σ_v²) (σ_v = 0.3 ȳ), overridable per signal."""
     w = _check_map(options.process_noise, triple.inputs, "process_noise", kind="input")
     v = _check_map(options.measurement_noise, triple.outputs, "measurement_noise", kind="output")
     sw = np.array([w.get(n, u) for n, u in zip(triple.inputs, us, strict=True)])
