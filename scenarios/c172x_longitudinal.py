@@ -15,13 +15,16 @@ search does not spend the throttle on a target it cannot reach. And the tuning k
 input inside its headroom (``limit_sigmas``, 3 by default): at 120 KCAS the flown throttle moves 1.3 times as much
 as the linear model predicts (0.051 against 0.039 RMS) and sits 0.03-0.04 above trim after the airspeed step. With
 the defaults the throttle was position-limited on 7.6 % of the steps at 120 KCAS (seed 2; 1.1-10.5 % over seeds
-2-11), with these on 4.2 % (0.1-4.2 %), the tracking RMS within 2 % of the defaults'.
+2-11), with these on 4.2 % (0.1-4.2 %); over those seeds the airspeed RMS is 2 % larger and the pitch-attitude
+RMS 3 % smaller than with the defaults.
 
 The c172x's elevator actuator has a 0.05 rad hysteresis (0.1246 of the normalised command), which no
 linear model holds; the runner writes the elevator through its inverse (the catalogue's ``backlash``,
 :mod:`flightsmc.flight.backlash`), for the SMC and the LQG alike. Without it (``--no-backlash-compensation``)
 pitch-attitude errors of 0.014-0.019 rad remained in calm air; with it 0.003-0.007. The LQG baseline still
-limit-cycles on the elevator's rate limit at 100 and 120 KCAS in turbulence. At 120 KCAS the aircraft is
+limit-cycles on the elevator's rate limit at 100 and 120 KCAS in turbulence, and at 120 KCAS in calm air too (its
+Bryson weight on q puts an LQR pole at -87 rad/s); with ``--output-scale q=0.2`` it does not, and then tracks
+pitch attitude better than this design (issue-13 note). At 120 KCAS the aircraft is
 4 kt below its full-power level speed at 3000 ft (it does not trim at 125 KCAS), and the airspeed step with
 the gusts takes the throttle near its stop: the point is where the airspeed loop runs out of authority.
 The channel with the identified engine lag (``longitudinal_att_engine``, tau = 1.4 s) models the airspeed
