@@ -262,6 +262,15 @@ class TuningProblem:
         M = np.hstack([M_y @ self.Cy_law, M_c])
         return float(math.sqrt(max(float(np.trace(M @ P @ M.T)) + float(np.sum((M_y * self.noise_sd) ** 2)), 0.0)))
 
+    def boundary_layer(self, loop: DiscreteLoop, M_y: np.ndarray, M_c: np.ndarray, sigmas: float
+                       ) -> tuple[float, float]:
+        """(δ, RMS of ‖s‖): the boundary layer of eq. 2.33 at ``sigmas`` (a design's ``boundary_sigmas``) times
+        the predicted RMS of the switching function s = M_y y + M_c x_c in the design turbulence (δ at least
+        1e-9), the rule every tuned design uses: turbulence then stays in the layer, where the tuned loop is
+        the one that flies."""
+        s_rms = self.signal_rms(loop, M_y, M_c)
+        return max(sigmas * s_rms, 1e-9), s_rms
+
     def loop_frequency_response(self, loop: DiscreteLoop) -> np.ndarray:
         """G(e^{jωT}) = -K P at the plant input, (k, m, m), on :attr:`omega`."""
         C, n, nc, k = self.triple.C, self.triple.n, loop.H_x.shape[0], len(self.z)
@@ -459,14 +468,18 @@ def _gain_db(alpha: float) -> float:
 
 
 def check_tuning_extras(opts: Any) -> None:
-    """Validate (and freeze) a design's ``tuning_restarts``, ``decay_rate``, ``effectiveness``, ``limit_sigmas``
-    and ``tuning_plants`` options."""
+    """Validate (and freeze) a design's ``tuning_restarts``, ``decay_rate``, ``effectiveness``, ``limit_sigmas``,
+    ``boundary_sigmas`` and ``tuning_plants`` options."""
     if not (isinstance(opts.tuning_restarts, int) and 0 <= opts.tuning_restarts <= 20):
         raise DesignError(f"tuning_restarts must be an integer in [0, 20], got {opts.tuning_restarts!r}")
     rate = opts.decay_rate
     if rate is not None and not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
         raise DesignError(f"decay_rate must be > 0 1/s or None, got {rate!r}")
     check_limit_sigmas(opts.limit_sigmas)
+    k = opts.boundary_sigmas
+    if isinstance(k, bool) or not (isinstance(k, (int, float)) and math.isfinite(k) and k > 0):
+        raise DesignError(f"boundary_sigmas must be a finite number > 0 (δ is that many predicted RMS of the "
+                          f"switching function), got {k!r}")
     object.__setattr__(opts, "effectiveness", tuple(opts.effectiveness))
     object.__setattr__(opts, "tuning_plants", tuple(opts.tuning_plants))
     if not all(isinstance(t, DesignTriple) for t in opts.tuning_plants):

@@ -257,6 +257,11 @@ def test_tuning_plants_must_be_the_same_channel_and_points_need_an_aircraft():
     for k in (0.5, math.inf, True):
         with pytest.raises(DesignError, match=r"limit_sigmas must be a finite number >= 1 .* got"):
             design(triple, "static", limit_sigmas=k)
+    # boundary_sigmas is checked by every tuned design, not only the observer's: before, the static design took 0,
+    # set δ = 1e-9 and then failed its sampled-loop check with advice about the controller rate.
+    for method in ("static", "compensator", "observer"):
+        with pytest.raises(DesignError, match=r"boundary_sigmas must be a finite number > 0 .* got 0"):
+            design(triple, method, boundary_sigmas=0)
     with pytest.raises(DesignError, match="tuning_plants must be DesignTriple"):
         design(triple, "observer", tuning_plants=("mach=0.45,alt_ft=10000",))
     with pytest.raises(DesignError, match="tuning_actuator_tau_s applies to the plants of tuning_points"):

@@ -148,8 +148,7 @@ def boundary_delta(problem: TuningProblem, g: CompensatorGains, loop: DiscreteLo
     ‖s‖ = ‖F y + F_c x_c‖ in the design turbulence (at least 1e-9)."""
     if delta is not None:
         return float(delta)
-    s_rms = problem.signal_rms(loop, g.F, g.F_t[:, :g.H.shape[0]])
-    return max(boundary_sigmas * s_rms, 1e-9)
+    return problem.boundary_layer(loop, g.F, g.F_t[:, :g.H.shape[0]], boundary_sigmas)[0]
 
 
 def compensator_loop(B: np.ndarray, C: np.ndarray, g: CompensatorGains, T: float, kappa: float = 0.0) -> DiscreteLoop:

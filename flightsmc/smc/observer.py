@@ -227,8 +227,6 @@ class ObserverOptions(FlightTuningOptions):
         if not (isinstance(self.tuning_evals, int) and 0 <= self.tuning_evals <= 100000):
             raise DesignError(f"tuning_evals must be an integer in [0, 100000], got {self.tuning_evals!r}")
         check_tuning_extras(self)
-        if not (math.isfinite(self.boundary_sigmas) and self.boundary_sigmas > 0):
-            raise DesignError(f"boundary_sigmas must be > 0, got {self.boundary_sigmas!r}")
         if self.A22s_poles is not None:
             poles = tuple(float(v) for v in np.atleast_1d(self.A22s_poles))
             if not poles or not all(math.isfinite(v) and v < 0 for v in poles):
@@ -446,8 +444,7 @@ def _flight_tuned(triple: DesignTriple, an: Any, rf: RegularForm, opts: Observer
     if opts.delta is None:
         loop, _ = observer_loop(triple.A, triple.B, triple.C, par.K, par.L, par.S, par.G_l, par.G_nu, problem.T)
         K2P2 = (triple.C @ par.K).T @ par.P2
-        sigma_rms = problem.signal_rms(loop, K2P2, -K2P2 @ triple.C)
-        delta = max(opts.boundary_sigmas * sigma_rms, 1e-9)
+        delta, _ = problem.boundary_layer(loop, K2P2, -K2P2 @ triple.C, opts.boundary_sigmas)
         K_gamma = par.g * delta
     tuned_opts = replace(opts, delta=delta, K_gamma=K_gamma, A22s_poles=tuple(par.a22.tolist()))
     design = _assemble(triple, an, rf, tuned_opts, region, obs_region, par.K,

@@ -511,8 +511,8 @@ def _flight_tuning(triple: DesignTriple, cf: CanonicalForm, K: np.ndarray, F2: n
     G_l = F @ C @ A @ N + 0.5 * opts.alpha * F
     delta = opts.delta
     if delta is None:
-        s_rms = problem.signal_rms(static_loop(B, C, F, G_l, problem.T), F, np.zeros((F.shape[0], 0)))
-        delta = max(opts.boundary_sigmas * s_rms, 1e-9)
+        delta, s_rms = problem.boundary_layer(static_loop(B, C, F, G_l, problem.T), F, np.zeros((F.shape[0], 0)),
+                                              opts.boundary_sigmas)
         report["delta_rule"] = f"delta = {opts.boundary_sigmas:g} x predicted RMS of ||s|| ({s_rms:.4g})"
     if opts.tuning_plants:
         report["plants"] = plant_labels(opts.tuning_plants)
