@@ -68,7 +68,7 @@ from ..smcdesign import SMCDesign
 from ..straight_line import Expr, Program
 from ..triple import DesignTriple
 from .laws import StaticSMCLaw, check_matched_bound, reaching_k
-from .static import StaticOptions, closed_loop_matrix, design_N, reachability_matrix, reaching_obstruction
+from .static import StaticOptions, closed_loop_matrix, design_N, reachability_lambda_max, reaching_obstruction
 
 __all__ = [
     "CompensatorOptions",
@@ -392,8 +392,7 @@ def _realise(cf: CanonicalForm, triple: DesignTriple, q: int, K_hat: np.ndarray,
                                          FC_norm=FC_norm, k=k)
         reach = design_N(At, Bt, Ct, Ft, alpha=opts.alpha, rho_N=opts.rho_N, max_pole=opts.max_pole, sampled=check)
     else:
-        L = reachability_matrix(Ft, Ct, At, g.N, opts.alpha)
-        reach = {"N": g.N, "G_l": g.G_l, "lambda_max_L": float(np.linalg.eigvalsh(0.5 * (L + L.T))[-1]),
+        reach = {"N": g.N, "G_l": g.G_l, "lambda_max_L": reachability_lambda_max(Ft, Ct, At, g.N, opts.alpha),
                  "N_norm": float(np.linalg.norm(g.N, 2)), "gamma": list(map(float, tuned["gamma"])),
                  "beta": float(tuned["beta"]), "L_obstruction": reaching_obstruction(Ft, Ct, At),
                  "sampled_spectral_radius": tuned["spectral_radius"]}

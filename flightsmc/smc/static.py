@@ -49,6 +49,7 @@ __all__ = [
     "design_static",
     "design_N",
     "reachability_matrix",
+    "reachability_lambda_max",
     "closed_loop_matrix",
     "runtime_law",
 ]
@@ -175,7 +176,10 @@ def reaching_obstruction(F: np.ndarray, C: np.ndarray, A: np.ndarray) -> float:
     return float(np.linalg.norm(W @ V, 2)) / scale
 
 
-def _lambda_max_sym(L: np.ndarray) -> float:
+def reachability_lambda_max(F: np.ndarray, C: np.ndarray, A: np.ndarray, N: np.ndarray, alpha: float) -> float:
+    """λmax of the symmetric part of L(N) (eq. 4.81, :func:`reachability_matrix`): ≤ 0 when the reachability
+    condition holds."""
+    L = reachability_matrix(F, C, A, N, alpha)
     return float(np.linalg.eigvalsh(0.5 * (L + L.T))[-1])
 
 
@@ -226,7 +230,7 @@ def design_N(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarray, *, alph
         G_l = F @ C @ A @ N + 0.5 * alpha * F
         Acl = closed_loop_matrix(A, B, C, F, G_l)
         poles = np.linalg.eigvals(Acl)
-        lam = _lambda_max_sym(reachability_matrix(F, C, A, N, alpha))
+        lam = reachability_lambda_max(F, C, A, N, alpha)
         N_norm = float(np.linalg.norm(N, 2)) if N.size else 0.0
         continuous = bool(np.all(poles.real < 0) and np.max(np.abs(poles)) <= max_pole)
         radius = sampled.radius(G_l) if sampled is not None and continuous else None
@@ -438,8 +442,7 @@ def design_static(triple: DesignTriple, options: StaticOptions | None = None, *,
         FC_norm = float(np.linalg.norm(F @ C, 2))
         k = reaching_k(F @ C, F @ C @ B)
         check_matched_bound(opts.K_g, k, equation="4.80")
-        reach = reach | {"N": N, "G_l": G_l, "lambda_max_L": _lambda_max_sym(reachability_matrix(F, C, A, N,
-                                                                                                   opts.alpha)),
+        reach = reach | {"N": N, "G_l": G_l, "lambda_max_L": reachability_lambda_max(F, C, A, N, opts.alpha),
                          "N_norm": float(np.linalg.norm(N, 2)), "gamma": tuning_report["gamma"],
                          "beta": tuning_report["beta"], "L_obstruction": reaching_obstruction(F, C, A)}
     Acl = closed_loop_matrix(A, B, C, F, G_l)
