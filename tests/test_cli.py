@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 from reference_systems import thesis_triple
 
@@ -123,3 +124,18 @@ def test_design_sensor_noise_reaches_the_flight_tuning(tmp_path, capsys):
     assert main(["design", str(t), "--method", "static", "--limit-sigmas", "4", "-o", str(tmp_path / "d.json")]) == 0
     saved = json.loads((tmp_path / "d.json").read_text())
     assert saved["info"]["flight_tuning"]["predicted"]["scales"]["limit_sigmas"] == 4.0
+
+
+@pytest.mark.jsbsim
+def test_design_model_following_prints_its_reachability_and_exits_0(tmp_path, capsys):
+    # The summary line of L(N) (eq. 4.81) needs ||N||: the model-following design did not record it, and the CLI
+    # ended in a KeyError traceback after writing the design.
+    from flightsmc.flight.linearise import linearise
+    from flightsmc.flight.trim import trim
+
+    t = linearise(trim("f16", "mach=0.30,alt_ft=5000"), "longitudinal_att").save(tmp_path / "t.json")
+    assert main(["design", str(t), "--method", "model_following", "-o", str(tmp_path / "d.json")]) == 0
+    out = capsys.readouterr().out
+    saved = json.loads((tmp_path / "d.json").read_text())
+    assert f"||N|| = {saved['info']['N_norm']:.4g}" in out
+    assert saved["info"]["N_norm"] == pytest.approx(np.linalg.norm(np.array(saved["matrices"]["N"]), 2), rel=1e-12)

@@ -81,7 +81,7 @@ from .loopshaping import (
     ncfsyn,
     shape_plant,
 )
-from .static import StaticOptions, closed_loop_matrix, design_static, reachability_matrix
+from .static import StaticOptions, closed_loop_matrix, design_static, reachability_lambda_max
 
 __all__ = [
     "ModelFollowingOptions",
@@ -366,8 +366,7 @@ def design_model_following(triple: DesignTriple, options: ModelFollowingOptions 
     F, G_l, N = sd.matrices["F"], sd.matrices["G_l"], sd.matrices["N"]
     sliding = np.sort_complex(np.asarray(sd.sliding_poles) + sigma)
     cl = np.linalg.eigvals(closed_loop_matrix(A_s, B_st, C_s, F, G_l))
-    lam_L = float(np.linalg.eigvalsh(_sym(reachability_matrix(F, C_s, A_s - sigma * np.eye(ns), N,
-                                                              opts.static.alpha)))[-1])
+    lam_L = reachability_lambda_max(F, C_s, A_s - sigma * np.eye(ns), N, opts.static.alpha)
     K_cf = sd.matrices["K"]
     measures = robustness_measures(A11s).to_dict() if A11s is not None else dict(sd.robustness)
     aug = DesignTriple(
@@ -398,6 +397,7 @@ def design_model_following(triple: DesignTriple, options: ModelFollowingOptions 
         "warnings": warnings,
         "closed_loop_poles": complex_pairs(np.sort_complex(cl)),
         "lambda_max_L": lam_L,
+        "N_norm": float(np.linalg.norm(N, 2)) if N.size else 0.0,
         "L_obstruction": sd.info["L_obstruction"],
         "static": dict(sd.info),
         "plant_analysis": _analysis_dict(triple),
@@ -445,10 +445,6 @@ def _true_sliding_matrix(sd: SMCDesign, sigma: float) -> np.ndarray | None:
 
 def _analysis_dict(triple: DesignTriple) -> dict[str, Any]:
     return analyze(triple).to_dict()
-
-
-def _sym(M: np.ndarray) -> np.ndarray:
-    return 0.5 * (M + M.T)
 
 
 def ideal_model_of(design: SMCDesign) -> IdealModel:
