@@ -296,15 +296,20 @@ def run_scenario(spec: ScenarioSpec, *, out: Path, duration_s: float | None = No
     return summary
 
 
-#: Options a scenario tunes its sliding-mode design with that the baselines never take from it: their
-#: Bryson weights are their definition (a comparison against them is of the feedback alone).
-_BASELINE_OWN = ("output_scale", "input_scale", "integral")
+#: Options a scenario tunes its design with that a method never takes from it, because the method has an option of
+#: that name that means something else. The baselines' Bryson weights are their definition (a comparison against
+#: them is of the feedback alone). Model following's ``output_scale`` and ``input_scale`` scale the plant before
+#: its loop shaping (thesis §7.3.2), where a scenario's ``output_scale`` is the flight tuning's acceptable RMS:
+#: the main job's 0.005 rad and 1.5 ft/s would have been shaping scales.
+_NOT_FROM_SCENARIO = {"lqg": ("output_scale", "input_scale", "integral"),
+                      "lqi": ("output_scale", "input_scale", "integral"),
+                      "model_following": ("output_scale", "input_scale")}
 
 
 def options_for(method: str, options: Mapping[str, Any]) -> dict[str, Any]:
     """The scenario's design options that ``method`` takes (a scenario tuned for one method keeps what
     applies to another, e.g. the region and the rate, and drops the rest; the lqg/lqi baselines keep
-    their own weights and integrals)."""
+    their own weights and integrals, and model following its own shaping scales: :data:`_NOT_FROM_SCENARIO`)."""
     from .methods import method as method_entry
 
     if method == "auto":
@@ -313,8 +318,7 @@ def options_for(method: str, options: Mapping[str, Any]) -> dict[str, Any]:
     accepted = entry.option_names() | ({"integral"} if entry.integral is None else set())
     if "tuning_plants" in accepted:
         accepted |= {"tuning_points", "tuning_actuator_tau_s"}  # design_for makes the plants from the points
-    if method in ("lqg", "lqi"):
-        accepted = accepted - set(_BASELINE_OWN)
+    accepted = accepted - set(_NOT_FROM_SCENARIO.get(method, ()))
     return {k: v for k, v in options.items() if k in accepted}
 
 

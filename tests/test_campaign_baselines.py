@@ -40,6 +40,20 @@ def _head(extra_campaign: str = "", name: str = "b") -> str:
 
 # -- the campaign file -----------------------------------------------------------------------------
 
+def test_a_scenarios_acceptable_rms_never_becomes_model_followings_shaping_scale():
+    # output_scale is the flight tuning's acceptable RMS in a scenario and the plant's scaling before loop shaping
+    # in model following (thesis §7.3.2): the main job's 0.005 rad / 1.5 ft/s reached the shaping before. The
+    # sliding-mode methods with a flight tuning keep it; the region, the rate and the integrals still pass.
+    from flightsmc.catalogue import load_scenario
+    from flightsmc.scenario import options_for
+
+    opts = dict(load_scenario("f16_longitudinal").SPEC.design_options) | {"region": "re_max=-1", "controller_hz": 60.0}
+    mf = options_for("model_following", opts)
+    assert "output_scale" not in mf and mf["region"] == "re_max=-1" and mf["controller_hz"] == 60.0
+    for method in ("static", "compensator", "observer"):
+        assert options_for(method, opts)["output_scale"] == {"theta": 0.005, "V": 1.5}
+
+
 def test_shipped_baseline_campaign_compares_the_main_job_with_the_lqg():
     from flightsmc.catalogue import load_scenario
     from flightsmc.scenario import options_for
