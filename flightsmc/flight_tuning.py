@@ -12,7 +12,7 @@ engineer would judge it, Bryson-style:
 with σ the RMS in the design turbulence (:mod:`flightsmc.gusts`, light by default) plus the sensors' white
 noise when the objective states it (``sensor_noise``), ȳ the acceptable
 RMS of each output, h the input's headroom from trim to its nearer limit, k = ``limit_sigmas`` (3 by
-default) and ṙ its rate limit (so a 3σ excursion stays inside the position limits and a 2σ rate inside
+default) and ṙ its rate limit (so a kσ excursion stays inside the position limits and a 2σ rate inside
 the rate limit), and penalties
 when the simultaneous disk phase margin at the plant input falls below the target, when the
 controller's own dynamics are unstable, or when the sampled loop is not stable with the required

@@ -650,10 +650,9 @@ def _flight_tuning(triple: DesignTriple, cf: CanonicalForm, q: int, real: Mappin
     assert best is not None
     _, first, tuned = best
     report = tuned.report | {"start": first.label, "starts": [f.label for f in firsts]}
-    delta = boundary_delta(problem, tuned.gains, tuned.loop, opts.delta, opts.boundary_sigmas)
-    if opts.delta is None:
-        report["delta_rule"] = (f"delta = {opts.boundary_sigmas:g} x predicted RMS of ||s|| "
-                                f"({delta / opts.boundary_sigmas:.4g})")
+    delta, s_rms = boundary_delta(problem, tuned.gains, tuned.loop, opts.delta, opts.boundary_sigmas)
+    if s_rms is not None:
+        report["delta_rule"] = f"delta = {opts.boundary_sigmas:g} x predicted RMS of ||s|| ({s_rms:.4g})"
     if opts.tuning_plants:
         report["plants"] = plant_labels(opts.tuning_plants)
     return {"K_hat": tuned.K_hat, "K2": tuned.K2, "K_c2": tuned.K_c2, "beta": tuned.beta, "gamma": tuned.gamma,

@@ -143,12 +143,13 @@ def balanced(cf: CanonicalForm, C: np.ndarray, K_hat: np.ndarray, K2: np.ndarray
 
 
 def boundary_delta(problem: TuningProblem, g: CompensatorGains, loop: DiscreteLoop, delta: float | None,
-                   boundary_sigmas: float) -> float:
-    """δ of eq. 2.33 as the design sets it: ``delta``, or ``boundary_sigmas`` times the predicted RMS of
-    ‖s‖ = ‖F y + F_c x_c‖ in the design turbulence (at least 1e-9)."""
+                   boundary_sigmas: float) -> tuple[float, float | None]:
+    """(δ of eq. 2.33 as the design sets it, the predicted RMS of ‖s‖ it came from): ``delta`` (and None), or
+    ``boundary_sigmas`` times the predicted RMS of ‖s‖ = ‖F y + F_c x_c‖ in the design turbulence (δ at least
+    1e-9, :meth:`~flightsmc.flight_tuning.TuningProblem.boundary_layer`)."""
     if delta is not None:
-        return float(delta)
-    return problem.boundary_layer(loop, g.F, g.F_t[:, :g.H.shape[0]], boundary_sigmas)[0]
+        return float(delta), None
+    return problem.boundary_layer(loop, g.F, g.F_t[:, :g.H.shape[0]], boundary_sigmas)
 
 
 def compensator_loop(B: np.ndarray, C: np.ndarray, g: CompensatorGains, T: float, kappa: float = 0.0) -> DiscreteLoop:
@@ -189,7 +190,7 @@ def tune_compensator(problem: TuningProblem, cf: CanonicalForm, q: int, K_hat0: 
         """κ = ρ(0)/δ of the law (eq. 4.80 with F̃C̃) and δ of :func:`boundary_delta`."""
         law = StaticSMCLaw.from_surface(g.F_t, g.G_l, g.F_t @ g.C_t, g.F @ C @ B, {"K_a": K_a, "K_g": K_g},
                                         default_delta=1.0)
-        return law.rho(np.zeros(g.F_t.shape[1])) / boundary_delta(problem, g, loop, delta, boundary_sigmas)
+        return law.rho(np.zeros(g.F_t.shape[1])) / boundary_delta(problem, g, loop, delta, boundary_sigmas)[0]
 
     F2 = np.linalg.inv(cf.B2)  # FCB = I: one surface component, and one reaching rate, per input
     A1h, B1h, C1h = augmented_working_triple(cf, q)
