@@ -373,9 +373,9 @@ def staged_search(cost: Any, starts: Sequence[np.ndarray], evals: int, *, minimi
 #: Least decay rate [1/s] of a tuned loop with integral action (e⁻¹ in 50 s). The tuning drives the slowest mode
 #: onto this bound (on the F-16's ``longitudinal_att`` the observer channel of V, kept slow so that gusts are not
 #: chased through the compensator's states), so the bound is what the integral action delivers. A design can ask
-#: for more (``decay_rate``): the main job asks 0.045 1/s, which takes the airspeed error a CG shift of +3 in
-#: leaves after 60 s in calm air from 0.13 to 0.036 ft/s at M0.30/5000 ft for a pitch-attitude RMS 7 % larger
-#: (tuned at its three flight points; measured in the issue-13 note).
+#: for more (``decay_rate``): the main job asks 0.045 1/s (measured in the issue-13 note: with the boundary-layer
+#: rule's start that bound held its slowest mode and took the airspeed error a CG shift of +3 in leaves after 60 s
+#: in calm air from 0.13 to 0.036 ft/s at M0.30/5000 ft; its design since then decays at 0.156 1/s).
 INTEGRAL_DECAY_RATE = 0.02
 #: Least decay rate [1/s] without integral action: slow but stable modes are the aircraft's own.
 PLAIN_DECAY_RATE = 0.01

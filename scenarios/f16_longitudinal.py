@@ -9,19 +9,20 @@ Purpose: the observer-based output-feedback SMC of thesis Chapter 6 with integra
 pitch-attitude and airspeed errors (an integral sliding surface on the triple augmented with their
 integrals, :mod:`flightsmc.integral`) and model following of the output error (§7.3.1): a
 pitch-attitude doublet then an airspeed step, tracked through an LQR ideal model. The design's free
-parameters (K, K_s, A22s, the injection gain) are tuned for flight in light turbulence
-(:mod:`flightsmc.smc.observer_tuning`): acceptable RMS 5 mrad of pitch attitude and 1.5 ft/s of
-airspeed, each input inside its limits, the nominal and a 0.6-effectiveness plant, scored at the
-design point and on the linearisations of the two other points flown with a 0.05 s elevator and a
+parameters (K, K_s, A22s) are tuned for flight in light turbulence (:mod:`flightsmc.smc.observer_tuning`):
+acceptable RMS 5 mrad of pitch attitude and 1.2 ft/s of airspeed, each input inside its limits (a
+2.5σ excursion within the headroom to the stop), the nominal and a 0.6-effectiveness plant, scored at
+the design point and on the linearisations of the two other points flown with a 0.05 s elevator and a
 0.5 s throttle lag (the slowest actuators the campaigns draw), so that gains good at M0.30 do not
-limit-cycle at the faster points; every mode decays at 0.045 1/s or faster (the airspeed integral's
-is the slowest), and the search is restarted three times from its optimum (rounding in the
-linearisation then moves the pitch-attitude RMS by under 10 %, against 2.5 times with none). The
-boundary layer δ is three times the predicted RMS of ‖σ‖. It is tuned for noise-free sensors: tuned with
-``flightsmc.flight_tuning.default_sensor_noise`` it flies θ 1.84 / 1.47 / 1.10 mrad and V 3.57 / 3.45 / 2.51
-ft/s RMS at the three points, but the effectiveness case (elevator 0.5, throttle 0.6) reads 0.416 against
-0.401 (issue-13 note). The controller runs at 60 Hz (the F-16's digital flight control computer runs at 64 Hz)
-against JSBSim's 120 Hz; one Rerun recording and one metrics JSON per flight point. ``--method lqg`` flies the
+limit-cycle at the faster points; every mode decays at 0.045 1/s or faster, and the search is restarted
+three times from its optimum. The boundary layer and the switching gain are given, δ = 100 and K_γ = 1
+(eq. 6.10): an injection gain K_γ/δ = 0.01 on σ, with ‖σ‖ outside the layer on 12-17 % of the steps at the
+two slower points (the observer's sliding mode acts on the gusts). From that start the tuning reaches a
+loop of lower cost (69.8) than from the boundary-layer rule's (71.8 with these scales), and it flies
+better against the LQG on every seed set tried (issue-13 note). It is tuned for noise-free sensors:
+with the campaigns' sensor noise the throttle is rate-limited on 15-20 % of the steps (the LQG on under
+1 %). The controller runs at 60 Hz (the F-16's digital flight control computer runs at 64 Hz) against
+JSBSim's 120 Hz; one Rerun recording and one metrics JSON per flight point. ``--method lqg`` flies the
 LQG baseline on the same flights.
 
     python scenarios/f16_longitudinal.py --out out/f16_longitudinal [--duration 60] [--seed 0] [--spawn]
@@ -43,10 +44,10 @@ SPEC = ScenarioSpec(
     tracked=("theta", "V"),
     turbulence=Turbulence(kind="dryden", severity=3, windspeed_20ft_fps=15.0),
     method="observer",
-    design_options={"integral": "theta,V", "output_scale": {"theta": 0.005, "V": 1.5},
+    design_options={"integral": "theta,V", "output_scale": {"theta": 0.005, "V": 1.2},
                     "tuning_points": ("mach=0.45,alt_ft=10000", "mach=0.50,alt_ft=15000"),
                     "tuning_actuator_tau_s": {"elevator": 0.05, "throttle": 0.5}, "tuning_restarts": 3,
-                    "decay_rate": 0.045},
+                    "decay_rate": 0.045, "limit_sigmas": 2.5, "delta": 100.0, "K_gamma": 1.0},
     duration_s=60.0,
     controller_hz=60.0,
 )

@@ -44,8 +44,8 @@ def _fly(d, tp, *, seed, duration=30.0, **extra):
 def test_main_job_tracks_like_the_lqg_inside_every_limit(pair):
     # Acceptance: no input position-limited on more than 5 % of the steps or rate-limited on more than 10 %; SMC
     # V RMS <= 1.1 x and theta RMS <= 1.2 x the LQG's, averaged over the points (mean of the per-point ratios), on
-    # the main job's 60 s flights. (Over the first 30 s alone, the doublet's share, the theta ratio is 1.27: the
-    # design trades pitch-attitude tracking at the faster points for the airspeed integral's decay; see the note.)
+    # the main job's 60 s flights. Measured: throttle rate-limited on 8 / 9 / 4 % of the steps (the binding limit),
+    # ratios theta 0.71 and V 0.95 (over the first 30 s alone, the doublet's share, theta 0.79).
     tps, smc, lqg = pair
     ratios = {"V": [], "theta": []}
     for i, point in enumerate(SPEC.flight_points):
@@ -62,9 +62,9 @@ def test_main_job_tracks_like_the_lqg_inside_every_limit(pair):
 @pytest.mark.slow
 def test_integral_action_removes_the_cg_shift_error(pair):
     # Calm air, CG +3 in: the mean error over the last 10 s of a 120 s flight, theta within 0.2 mrad and V within
-    # 0.05 ft/s (the issue's bounds). The slowest mode of the main job decays at its bound, 0.045 1/s (the V integral,
-    # kept slow so that gusts are not chased): a 60 s flight leaves 0.036 ft/s at M0.30 (see the issue note), so the
-    # test asks for the steady state of 120 s and that the error is still falling at 60 s. The LQG keeps a theta offset.
+    # 0.05 ft/s (the issue's bounds), and the V error still falling at 50, 60 and 110 s (no limit cycle). The main
+    # job's slowest mode decays at 0.156 1/s (its bound is 0.045 1/s): 60 s leave 0.0007-0.0017 ft/s (issue-13
+    # note). The LQG, without integral action, keeps a theta offset.
     tps, smc, lqg = pair
     assert smc.info["sampled"]["decay_rate"] >= SPEC.design_options["decay_rate"] * (1 - 1e-6)
     for point in SPEC.flight_points:
@@ -80,12 +80,11 @@ def test_integral_action_removes_the_cg_shift_error(pair):
 
 
 @pytest.mark.slow
-def test_effectiveness_loss_leaves_the_smc_at_parity_with_the_lqg(pair):
+def test_effectiveness_loss_leaves_the_smc_no_worse_than_the_lqg(pair):
     # Effectiveness elevator 0.5, throttle 0.6 (unknown to both laws), light turbulence, the main job's 60 s at the
     # three points with seeds 0, 1, 2: the worst normalised tracking RMS (theta / 0.05 rad, V / 10 ft/s) over the
-    # points. The issue asks for the SMC's to be no larger than the LQG's; it is not met (0.4012 against 0.3891 on
-    # these flights; over seeds 2-11 the means are 0.3933 and 0.3918 at M0.30: parity, see the note). This test
-    # holds the parity: within 5 % of the LQG's.
+    # points is no larger than the LQG's (the issue's bound). Measured 0.3772 against 0.3891 (3.1 % lower); over
+    # ten other seed sets (2-11) the SMC's is lower on all ten, by 1.2-5.7 % (issue-13 note).
     tps, smc, lqg = pair
     worst = {}
     for name, d in (("smc", smc), ("lqg", lqg)):
@@ -96,4 +95,4 @@ def test_effectiveness_loss_leaves_the_smc_at_parity_with_the_lqg(pair):
             t = run.metrics["tracking"]
             scores.append(max(t["theta"]["rms"] / 0.05, t["V"]["rms"] / 10.0))
         worst[name] = max(scores)
-    assert worst["smc"] <= 1.05 * worst["lqg"], worst
+    assert worst["smc"] <= worst["lqg"], worst

@@ -35,6 +35,9 @@ TOLERANCES = {
     "c172x_lateral": {"phi": 0.3, "beta": 0.06},
 }
 
+#: The least share of steps with ||s|| inside the boundary layer, where a scenario's design puts delta below the gusts.
+MIN_IN_LAYER = {"f16_longitudinal": 0.65}
+
 
 @pytest.fixture(scope="module")
 def f16_runs(tmp_path_factory):
@@ -53,8 +56,10 @@ def test_scenario_short_run_is_stable_and_tracks(module, tmp_path):
     for row in data["runs"]:
         assert row["stable"] and row["end_reason"] == "completed", row
         assert row["boundary_layer_reached"]
-        # ||s|| stays in the boundary layer for most of the run (turbulence pushes it out now and then).
-        assert row["boundary_layer_fraction"] >= 0.8, row
+        # ||s|| stays in the boundary layer for most of the run (turbulence pushes it out now and then; the main job's
+        # delta = 100 is given inside the gust level, so that its observer's sliding mode acts on them: out on 12-21 %
+        # of the steps at M0.30 and M0.45, see its docstring).
+        assert row["boundary_layer_fraction"] >= MIN_IN_LAYER.get(spec.name, 0.8), row
         for name, tol in TOLERANCES[spec.name].items():
             assert row["tracking_rms"][name] < tol, (row["flight_point"], name, row["tracking_rms"][name])
         assert 0.0 <= row["saturation_fraction"] <= 1.0

@@ -130,7 +130,10 @@ class ObserverOptions(FlightTuningOptions):
         α > 0 of G_l = SA + (α/2)S (eq. 6.22): s decays like exp(-α t / 2) (Lemma 6.1).
     delta : float, optional
         Boundary layer δ of eq. 2.33 in ν(e_y); when None the smallest δ keeping every
-        linearised closed-loop pole within ``max_pole`` is used.
+        linearised closed-loop pole within ``max_pole`` is used (with flight tuning: ``boundary_sigmas``).
+        Given with flight tuning, the law flies the injection gain K_γ/δ in the boundary layer and
+        ``info["flight_tuning"]["predicted"]`` is of that loop; the g the tuning reached from the start
+        K_γ/δ is ``info["flight_tuning"]["tuned_injection_gain"]``.
     K_f, K_g, K_gamma : float
         Bounds of eq. 6.6 used by ρ = K_f‖y‖ + K_g‖u‖ + K_γ, K_γ = K_a + γ_o/‖K̃2‖ (§6.7).
     max_pole : float
@@ -441,11 +444,17 @@ def _flight_tuned(triple: DesignTriple, an: Any, rf: RegularForm, opts: Observer
         sliding_re_max=region.re_max if opts.region is not None else -0.2, max_pole=opts.max_pole,
         evals=opts.tuning_evals, restarts=opts.tuning_restarts, others=others)
     delta, K_gamma = opts.delta, opts.K_gamma
+    K2P2 = (triple.C @ par.K).T @ par.P2
     if opts.delta is None:
         loop, _ = observer_loop(triple.A, triple.B, triple.C, par.K, par.L, par.S, par.G_l, par.G_nu, problem.T)
-        K2P2 = (triple.C @ par.K).T @ par.P2
         delta, _ = problem.boundary_layer(loop, K2P2, -K2P2 @ triple.C, opts.boundary_sigmas)
         K_gamma = par.g * delta
+    else:
+        # δ and K_γ given: the law flies the injection gain K_γ/δ, not the tuning's g; the prediction is of
+        # the loop that flies (the tuning's g is kept in the report).
+        loop, _ = observer_loop(triple.A, triple.B, triple.C, par.K, par.L, par.S, par.G_l,
+                                (K_gamma / delta) * K2P2, problem.T)
+        report = report | {"predicted": problem.report(loop), "tuned_injection_gain": par.g}
     tuned_opts = replace(opts, delta=delta, K_gamma=K_gamma, A22s_poles=tuple(par.a22.tolist()))
     design = _assemble(triple, an, rf, tuned_opts, region, obs_region, par.K,
                        {"method": "flight tuning (observer_tuning) from " + first.info["K_choice"].get("method", "")},
