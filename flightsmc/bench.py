@@ -113,7 +113,7 @@ def bench_closed_loop(*, duration_s: float = 30.0, repeats: int = 3, controller:
     spec_mod.loader.exec_module(module)
     spec = module.SPEC
     tp = trim(spec.aircraft, spec.design_point)
-    design = design_for(linearise(tp, spec.channel), method=spec.method, options=spec.design_options)
+    design = design_for(linearise(tp, spec.channel), method=spec.method, options=spec.options())
     cfg = FlightConfig(duration_s=duration_s, controller_hz=spec.controller_hz, commands=spec.commands,
                        tracked=spec.tracked, turbulence=spec.turbulence)
     if controller == "jsbsim-xml":

@@ -47,7 +47,8 @@ SPEC = ScenarioSpec(
     design_options={"integral": "theta,V", "output_scale": {"theta": 0.005, "V": 1.2},
                     "tuning_points": ("mach=0.45,alt_ft=10000", "mach=0.50,alt_ft=15000"),
                     "tuning_actuator_tau_s": {"elevator": 0.05, "throttle": 0.5}, "tuning_restarts": 3,
-                    "decay_rate": 0.045, "limit_sigmas": 2.5, "delta": 100.0, "K_gamma": 1.0},
+                    "decay_rate": 0.045, "limit_sigmas": 2.5},
+    method_options={"delta": 100.0, "K_gamma": 1.0},
     duration_s=60.0,
     controller_hz=60.0,
 )

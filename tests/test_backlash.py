@@ -84,7 +84,7 @@ def c172x():
     spec = load_scenario("c172x_longitudinal").SPEC
     tp = trim(spec.aircraft, spec.design_point)
     smc = design_for(linearise(tp, spec.channel), method=spec.method,
-                     options={"controller_hz": spec.controller_hz, **spec.design_options})
+                     options={"controller_hz": spec.controller_hz, **spec.options()})
     return spec, tp, smc
 
 

@@ -28,7 +28,7 @@ SPEC = f16_longitudinal.SPEC
 def pair():
     tps = {p: trim(SPEC.aircraft, p) for p in SPEC.flight_points}
     triple = linearise(tps[SPEC.design_point], SPEC.channel)
-    smc = design_for(triple, method=SPEC.method, options={"controller_hz": SPEC.controller_hz, **SPEC.design_options})
+    smc = design_for(triple, method=SPEC.method, options={"controller_hz": SPEC.controller_hz, **SPEC.options()})
     lqg = design(triple, "lqg", **options_for("lqg", {"controller_hz": SPEC.controller_hz, **SPEC.design_options}))
     return tps, smc, lqg
 

@@ -51,8 +51,25 @@ def test_a_scenarios_acceptable_rms_never_becomes_model_followings_shaping_scale
     mf = options_for("model_following", opts)
     assert "output_scale" not in mf and mf["region"] == "re_max=-1" and mf["controller_hz"] == 60.0
     for method in ("static", "compensator", "observer"):
-        assert options_for(method, opts)["output_scale"] == {"theta": 0.005, "V": 1.5}
+        assert options_for(method, opts)["output_scale"] == opts["output_scale"]
 
+
+
+def test_the_main_jobs_observer_boundary_layer_reaches_no_other_method():
+    # The main job gives the observer's delta and K_gamma (method_options): a static or compensator design's delta
+    # bounds another switching function, and K_gamma is the observer's alone. Before, the scenario flown with
+    # --method static (or a test designing it with method "auto") failed: "method 'static' takes no option(s)
+    # ['K_gamma']", and would have taken delta = 100 as its own boundary layer.
+    from flightsmc.catalogue import load_scenario
+    from flightsmc.methods import method as method_entry
+
+    spec = load_scenario("f16_longitudinal").SPEC
+    assert spec.options()["delta"] == spec.options("observer")["delta"] == 100.0 and spec.options()["K_gamma"] == 1.0
+    for other in ("static", "compensator", "model_following", "lqg", "lqi"):
+        opts = spec.options(other)
+        assert "delta" not in opts and "K_gamma" not in opts, other
+        assert set(opts) <= method_entry(other).option_names() | {"integral", "tuning_points", "tuning_actuator_tau_s"}
+    assert spec.options("static")["integral"] == "theta,V"
 
 def test_shipped_baseline_campaign_compares_the_main_job_with_the_lqg():
     from flightsmc.catalogue import load_scenario
@@ -65,7 +82,7 @@ def test_shipped_baseline_campaign_compares_the_main_job_with_the_lqg():
     assert c.flight_points == ("mach=0.3,alt_ft=5000", "mach=0.45,alt_ft=10000", "mach=0.5,alt_ft=15000")
     assert smc.design_point == lqg.design_point == "mach=0.3,alt_ft=5000"
     # The SMC is the main job's design: its method and its flight tuning (integral action, output scales).
-    assert smc.method == spec.method == "observer" and dict(smc.options) == dict(spec.design_options)
+    assert smc.method == spec.method == "observer" and dict(smc.options) == spec.options()
     # The baseline keeps its own Bryson weights and integrals: none of the SMC's tuning reaches it.
     assert lqg.method == "lqg" and dict(lqg.options) == {} == options_for("lqg", spec.design_options)
     assert set(spec.design_options) >= {"integral", "output_scale"}

@@ -428,7 +428,7 @@ def load_campaign(path: str | Path) -> Campaign:
     d = top.sub("design")
     d.check(["method", "options", "point"])
     method = _method(d, "design.method", d.get("method", str, default=spec.method if spec else "auto"))
-    options = dict(d.get("options", dict, default=dict(spec.design_options) if spec else {}))
+    options = dict(d.get("options", dict, default=spec.options(method) if spec else {}))
     default_point = d.get("point", str, default=spec.design_point if spec else None)
     if default_point is not None:
         default_point = _point(d, "point", default_point)
