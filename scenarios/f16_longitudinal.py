@@ -15,15 +15,16 @@ acceptable RMS 5 mrad of pitch attitude and 1.2 ft/s of airspeed, each input ins
 the design point and on the linearisations of the two other points flown with a 0.05 s elevator and a
 0.5 s throttle lag (the slowest actuators the campaigns draw), so that gains good at M0.30 do not
 limit-cycle at the faster points; every mode decays at 0.045 1/s or faster, and the search is restarted
-three times from its optimum. The boundary layer and the switching gain are given, δ = 100 and K_γ = 1
-(eq. 6.10): an injection gain K_γ/δ = 0.01 on σ, with ‖σ‖ outside the layer on 12-17 % of the steps at the
-two slower points (the observer's sliding mode acts on the gusts). From that start the tuning reaches a
-loop of lower cost (69.8) than from the boundary-layer rule's (71.8 with these scales), and it flies
-better against the LQG on every seed set tried (issue-13 note). It is tuned for noise-free sensors:
-with the campaigns' sensor noise the throttle is rate-limited on 15-20 % of the steps (the LQG on under
-1 %). The controller runs at 60 Hz (the F-16's digital flight control computer runs at 64 Hz) against
-JSBSim's 120 Hz; one Rerun recording and one metrics JSON per flight point. ``--method lqg`` flies the
-LQG baseline on the same flights.
+three times from its optimum. The boundary layer and the switching gain are given, δ = 30 and K_γ = 0.3
+(eq. 6.10, ``method_options``: the observer's alone): an injection gain K_γ/δ = 0.01 on σ inside the layer,
+and ‖σ‖ outside it on 50-70 % of the steps, where the injection nears its bound ρ = K_γ (the observer's
+sliding mode acts on the gusts, with a bound below them). From that start the tuning reaches a loop of lower
+cost (69.8) than from the boundary-layer rule's (71.8 with these scales); it flies better than the LQG on
+every seed set tried, with the throttle rate-limited on at most 8.5 % of the steps (issue-13 note). It is
+tuned for noise-free sensors: with the campaigns' sensor noise the throttle is rate-limited on 13-17 % of the
+steps (the LQG on under 1 %). The controller runs at 60 Hz (the F-16's digital flight control computer
+runs at 64 Hz) against JSBSim's 120 Hz; one Rerun recording and one metrics JSON per flight point.
+``--method lqg`` flies the LQG baseline on the same flights.
 
     python scenarios/f16_longitudinal.py --out out/f16_longitudinal [--duration 60] [--seed 0] [--spawn]
 """
@@ -48,7 +49,7 @@ SPEC = ScenarioSpec(
                     "tuning_points": ("mach=0.45,alt_ft=10000", "mach=0.50,alt_ft=15000"),
                     "tuning_actuator_tau_s": {"elevator": 0.05, "throttle": 0.5}, "tuning_restarts": 3,
                     "decay_rate": 0.045, "limit_sigmas": 2.5},
-    method_options={"delta": 100.0, "K_gamma": 1.0},
+    method_options={"delta": 30.0, "K_gamma": 0.3},
     duration_s=60.0,
     controller_hz=60.0,
 )

@@ -44,8 +44,8 @@ def _fly(d, tp, *, seed, duration=30.0, **extra):
 def test_main_job_tracks_like_the_lqg_inside_every_limit(pair):
     # Acceptance: no input position-limited on more than 5 % of the steps or rate-limited on more than 10 %; SMC
     # V RMS <= 1.1 x and theta RMS <= 1.2 x the LQG's, averaged over the points (mean of the per-point ratios), on
-    # the main job's 60 s flights. Measured: throttle rate-limited on 8 / 9 / 4 % of the steps (the binding limit),
-    # ratios theta 0.71 and V 0.95 (over the first 30 s alone, the doublet's share, theta 0.79).
+    # the main job's 60 s flights. Measured: throttle rate-limited on 6 / 7 / 3 % of the steps (the binding limit;
+    # 6.5-8.5 % over seeds 2-11), ratios theta 0.76 and V 0.95 (over the first 30 s alone, the doublet's, theta 0.84).
     tps, smc, lqg = pair
     ratios = {"V": [], "theta": []}
     for i, point in enumerate(SPEC.flight_points):
@@ -63,7 +63,7 @@ def test_main_job_tracks_like_the_lqg_inside_every_limit(pair):
 def test_integral_action_removes_the_cg_shift_error(pair):
     # Calm air, CG +3 in: the mean error over the last 10 s of a 120 s flight, theta within 0.2 mrad and V within
     # 0.05 ft/s (the issue's bounds), and the V error still falling at 50, 60 and 110 s (no limit cycle). The main
-    # job's slowest mode decays at 0.156 1/s (its bound is 0.045 1/s): 60 s leave 0.0007-0.0017 ft/s (issue-13
+    # job's slowest mode decays at 0.156 1/s (its bound is 0.045 1/s): 60 s leave 0.0019-0.0024 ft/s (issue-13
     # note). The LQG, without integral action, keeps a theta offset.
     tps, smc, lqg = pair
     assert smc.info["sampled"]["decay_rate"] >= SPEC.design_options["decay_rate"] * (1 - 1e-6)
@@ -83,8 +83,8 @@ def test_integral_action_removes_the_cg_shift_error(pair):
 def test_effectiveness_loss_leaves_the_smc_no_worse_than_the_lqg(pair):
     # Effectiveness elevator 0.5, throttle 0.6 (unknown to both laws), light turbulence, the main job's 60 s at the
     # three points with seeds 0, 1, 2: the worst normalised tracking RMS (theta / 0.05 rad, V / 10 ft/s) over the
-    # points is no larger than the LQG's (the issue's bound). Measured 0.3772 against 0.3891 (3.1 % lower); over
-    # ten other seed sets (2-11) the SMC's is lower on all ten, by 1.2-5.7 % (issue-13 note).
+    # points is no larger than the LQG's (the issue's bound). Measured 0.3801 against 0.3891 (2.3 % lower); over
+    # ten other seed sets (2-11) the SMC's is lower on all ten, by 1.6-5.4 % (issue-13 note).
     tps, smc, lqg = pair
     worst = {}
     for name, d in (("smc", smc), ("lqg", lqg)):

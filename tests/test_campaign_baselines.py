@@ -59,12 +59,12 @@ def test_the_main_jobs_observer_boundary_layer_reaches_no_other_method():
     # The main job gives the observer's delta and K_gamma (method_options): a static or compensator design's delta
     # bounds another switching function, and K_gamma is the observer's alone. Before, the scenario flown with
     # --method static (or a test designing it with method "auto") failed: "method 'static' takes no option(s)
-    # ['K_gamma']", and would have taken delta = 100 as its own boundary layer.
+    # ['K_gamma']", and would have taken the observer's delta as its own boundary layer.
     from flightsmc.catalogue import load_scenario
     from flightsmc.methods import method as method_entry
 
     spec = load_scenario("f16_longitudinal").SPEC
-    assert spec.options()["delta"] == spec.options("observer")["delta"] == 100.0 and spec.options()["K_gamma"] == 1.0
+    assert spec.options()["delta"] == spec.options("observer")["delta"] == 30.0 and spec.options()["K_gamma"] == 0.3
     for other in ("static", "compensator", "model_following", "lqg", "lqi"):
         opts = spec.options(other)
         assert "delta" not in opts and "K_gamma" not in opts, other

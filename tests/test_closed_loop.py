@@ -36,7 +36,7 @@ TOLERANCES = {
 }
 
 #: The least share of steps with ||s|| inside the boundary layer, where a scenario's design puts delta below the gusts.
-MIN_IN_LAYER = {"f16_longitudinal": 0.65}
+MIN_IN_LAYER = {"f16_longitudinal": 0.1}
 
 
 @pytest.fixture(scope="module")
@@ -56,9 +56,9 @@ def test_scenario_short_run_is_stable_and_tracks(module, tmp_path):
     for row in data["runs"]:
         assert row["stable"] and row["end_reason"] == "completed", row
         assert row["boundary_layer_reached"]
-        # ||s|| stays in the boundary layer for most of the run (turbulence pushes it out now and then; the main job's
-        # delta = 100 is given inside the gust level, so that its observer's sliding mode acts on them: out on 12-21 %
-        # of the steps at M0.30 and M0.45, see its docstring).
+        # ||s|| stays in the boundary layer for most of the run (turbulence pushes it out now and then). The main job's
+        # delta = 30 and K_gamma = 0.3 are given below the gust level, so that its observer's injection acts on them
+        # at its bound: in the layer on 30-49 % of its 60 s runs and 15-66 % of these 20 s ones (see its docstring).
         assert row["boundary_layer_fraction"] >= MIN_IN_LAYER.get(spec.name, 0.8), row
         for name, tol in TOLERANCES[spec.name].items():
             assert row["tracking_rms"][name] < tol, (row["flight_point"], name, row["tracking_rms"][name])
