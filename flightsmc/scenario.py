@@ -56,9 +56,9 @@ class ScenarioSpec:
         Keyword options of the design (``region`` as text, ``delta``, ``K_a`` ...); another ``--method`` takes
         those it accepts (:func:`options_for`).
     method_options : mapping
-        Options of the scenario's own ``method`` alone, whose meaning is that method's (the observer's boundary
-        layer ``delta`` and switching gain ``K_gamma`` on the main job: the static design's ``delta`` is of
-        another switching function); never passed to another method.
+        Per method name, options whose meaning is that method's alone (the main job's
+        ``{"observer": {"delta": 30.0, "K_gamma": 0.3}}``: the observer's boundary layer and switching gain;
+        the static design's ``delta`` bounds another switching function); passed to that method only.
     duration_s : float
         Default duration of each run.
     controller_hz : float
@@ -74,17 +74,16 @@ class ScenarioSpec:
     turbulence: Turbulence | None = None
     method: str = "auto"
     design_options: Mapping[str, Any] = field(default_factory=dict)
-    method_options: Mapping[str, Any] = field(default_factory=dict)
+    method_options: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     duration_s: float = 60.0
     controller_hz: float = 100.0
 
     def options(self, method: str | None = None) -> dict[str, Any]:
-        """The design options ``method`` takes from this scenario: for its own method (None or ``self.method``)
-        ``design_options`` with ``method_options``; for another, the ``design_options`` it takes
-        (:func:`options_for`)."""
-        if method is None or method == self.method:
-            return {**self.design_options, **self.method_options}
-        return options_for(method, self.design_options)
+        """The design options ``method`` (None: the scenario's own) takes from this scenario: its own method all
+        of ``design_options``, another those it takes (:func:`options_for`); and ``method_options[method]``."""
+        name = self.method if method is None else method
+        base = dict(self.design_options) if name == self.method else options_for(name, self.design_options)
+        return base | dict(self.method_options.get(name, {}))
 
 
 def prepare_output_dir(path: str | Path) -> Path:
@@ -254,7 +253,7 @@ def design_scenario(spec: ScenarioSpec, *, method: str | None = None,
         from .analysis import analyze
 
         chosen = analyze(triple).method
-    options = spec.options() if method is None or method == spec.method else options_for(chosen, spec.design_options)
+    options = spec.options(None if method is None or method == spec.method else chosen)
     # The runner holds each command for a whole number of JSBSim frames: design at the rate it will fly.
     frames = max(1, int(round(1.0 / (spec.controller_hz * tp_design.dt_s))))
     rate = options_for(chosen, {"controller_hz": 1.0 / (frames * tp_design.dt_s)})

@@ -49,7 +49,7 @@ SPEC = ScenarioSpec(
                     "tuning_points": ("mach=0.45,alt_ft=10000", "mach=0.50,alt_ft=15000"),
                     "tuning_actuator_tau_s": {"elevator": 0.05, "throttle": 0.5}, "tuning_restarts": 3,
                     "decay_rate": 0.045, "limit_sigmas": 2.5},
-    method_options={"delta": 30.0, "K_gamma": 0.3},
+    method_options={"observer": {"delta": 30.0, "K_gamma": 0.3}},
     duration_s=60.0,
     controller_hz=60.0,
 )
