@@ -139,3 +139,19 @@ def test_design_model_following_prints_its_reachability_and_exits_0(tmp_path, ca
     saved = json.loads((tmp_path / "d.json").read_text())
     assert f"||N|| = {saved['info']['N_norm']:.4g}" in out
     assert saved["info"]["N_norm"] == pytest.approx(np.linalg.norm(np.array(saved["matrices"]["N"]), 2), rel=1e-12)
+
+
+def test_design_takes_the_observers_switching_gain(tmp_path, capsys):
+    # --K-gamma (rho's constant of eq. 6.6) with --delta fixes the observer's injection gain K_gamma/delta, as the
+    # main job's method_options do; a method without K_gamma refuses it with a message, exit 2, no traceback.
+    path = thesis_triple("thesis-6.7.2").save(tmp_path / "t672.json")
+    out = tmp_path / "d.json"
+    assert main(["design", str(path), "--method", "observer", "--delta", "30", "--K-gamma", "0.3", "-o", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["gains"]["K_gamma"] == 0.3 and d["gains"]["delta"] == 30.0
+    assert d["info"]["injection_gain"] == pytest.approx(0.01, rel=1e-12)
+    capsys.readouterr()
+    assert main(["design", str(thesis_triple("thesis-4.9.2").save(tmp_path / "t.json")), "--method", "static",
+                 "--K-gamma", "0.3", "-o", str(tmp_path / "s.json")]) == 2
+    err = capsys.readouterr().err
+    assert "K_gamma" in err and "Traceback" not in err

@@ -60,7 +60,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
         staged.reserve(args.output, "-o")  # before the design work
         triple = load_triple(args.triple)
         design = design_triple(triple, method=args.method, region=args.region, alpha=args.alpha,
-                               delta=args.delta, K_f=args.K_f, K_g=args.K_g, K_a=args.K_a,
+                               delta=args.delta, K_f=args.K_f, K_g=args.K_g, K_a=args.K_a, K_gamma=args.K_gamma,
                                max_pole=args.max_pole, rho_N=args.rho_N, compensator_order=args.compensator_order,
                                integral=args.integral, controller_hz=args.controller_hz,
                                turbulence=args.turbulence,
@@ -207,6 +207,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--K-f", dest="K_f", type=cli_number(lo=0, hi=1e6), help="unmatched output uncertainty bound K_f")
     p.add_argument("--K-g", dest="K_g", type=cli_number(lo=0, hi=1e6), help="matched input uncertainty bound K_g")
     p.add_argument("--K-a", dest="K_a", type=cli_number(lo=0, hi=1e6), help="additive uncertainty bound K_a")
+    p.add_argument("--K-gamma", dest="K_gamma", type=cli_number(lo=0, hi=1e6),
+                   help="observer design: the constant K_gamma of rho (eq. 6.6); with --delta it fixes the injection "
+                        "gain K_gamma/delta the law flies (the main job: --delta 30 --K-gamma 0.3)")
     p.add_argument("--max-pole", dest="max_pole", type=cli_number(lo=0, hi=1e6, lo_open=True),
                    help="bound on |lambda| of the linear closed loop [rad/s] (default 30)")
     p.add_argument("--rho-N", dest="rho_N", type=cli_number(lo=0, hi=1e6), help="weight on ||N|| in eq. C.8")
