@@ -54,14 +54,13 @@ def test_a_scenarios_acceptable_rms_never_becomes_model_followings_shaping_scale
         assert options_for(method, opts)["output_scale"] == opts["output_scale"]
 
 
-
 def test_the_main_jobs_observer_boundary_layer_reaches_no_other_method():
-    from dataclasses import replace
-
     # The main job gives the observer's delta and K_gamma (method_options): a static or compensator design's delta
     # bounds another switching function, and K_gamma is the observer's alone. Before, the scenario flown with
     # --method static (or a test designing it with method "auto") failed: "method 'static' takes no option(s)
     # ['K_gamma']", and would have taken the observer's delta as its own boundary layer.
+    from dataclasses import replace
+
     from flightsmc.catalogue import load_scenario
     from flightsmc.methods import method as method_entry
 
@@ -74,6 +73,7 @@ def test_the_main_jobs_observer_boundary_layer_reaches_no_other_method():
     assert spec.options("static")["integral"] == "theta,V"
     # Keyed by method: a copy of the scenario made static (as tests/test_jsbsim_export.py makes one) takes none.
     assert "K_gamma" not in replace(spec, method="static").options()
+
 
 def test_shipped_baseline_campaign_compares_the_main_job_with_the_lqg():
     from flightsmc.catalogue import load_scenario

@@ -359,13 +359,14 @@ def test_tuned_dynamic_designs_fly_the_c172x_point_where_they_failed(tmp_path, s
 def test_a_given_boundary_layer_predicts_the_loop_that_flies():
     """With δ and K_γ given, the observer law flies the injection gain K_γ/δ in its boundary layer (eq. 6.10),
     whatever g the tuning reached from that start; the design's predicted turbulence response is of that loop
-    (rebuilt here from the saved matrices and gains, rtol 1e-9), and the tuning's g is reported beside it. Before,
-    the prediction was of the tuning's g (1e-5 on the main job, against the 0.01 it flies)."""
+    (rebuilt here from the runtime law of the saved design, rtol 1e-9), and the tuning's g is reported beside it.
+    Before, the prediction was of the tuning's g (1e-5 on the main job, against the 0.01 it flies)."""
     from flightsmc.flight.linearise import linearise
     from flightsmc.flight.trim import trim
     from flightsmc.flight_tuning import tuning_problems
     from flightsmc.methods import design
     from flightsmc.smc.observer import ObserverOptions
+    from flightsmc.smc.observer_law import runtime_law
     from flightsmc.smc.observer_tuning import observer_loop
 
     triple = linearise(trim("f16", "mach=0.30,alt_ft=5000"), "longitudinal")
@@ -373,11 +374,10 @@ def test_a_given_boundary_layer_predicts_the_loop_that_flies():
     ft = d.info["flight_tuning"]
     assert d.gains["delta"] == 50.0 and d.gains["K_gamma"] == 0.5 and d.info["injection_gain"] == pytest.approx(0.01)
     assert ft["tuned_injection_gain"] > 0
-    M = d.matrices
-    K, L, S, P2 = (np.asarray(M[k], float) for k in ("K", "L", "S", "P2"))
-    G_l = S @ triple.A + 0.5 * d.gains["alpha"] * S
+    law = runtime_law(d.triple, d.matrices, d.gains)  # the law the runners fly, inside its boundary layer
     problem, _ = tuning_problems(triple, ObserverOptions())
-    loop, _ = observer_loop(triple.A, triple.B, triple.C, K, L, S, G_l, 0.01 * (triple.C @ K).T @ P2, problem.T)
+    loop, _ = observer_loop(triple.A, triple.B, triple.C, law.K, law.L, law.S, law.G_l,
+                            (law.K_gamma / law.delta) * law.K2T_P2, problem.T)
     want = problem.report(loop)["rms"]
     for group in ("outputs", "inputs", "input_rates"):
         for name, value in want[group].items():
