@@ -55,9 +55,11 @@ def _bryson(f16):
 def test_lqg_gains_are_python_controls_dlqr_and_dlqe_on_the_zoh_plant(f16, lqg):
     Phi, Gamma = _zoh(f16, T)
     Q, R, ybar, ubar = _bryson(f16)
-    K, _, _ = control.dlqr(Phi, Gamma, Q, R)
+    # The references use python-control's scipy solvers: slycot's SB02OD refuses this problem on some
+    # processors ("roundoff changed values..."), and its numerics are not what is tested here.
+    K, _, _ = control.dlqr(Phi, Gamma, Q, R, method="scipy")
     RN = np.diag((0.3 * ybar) ** 2)  # measurement noise: 0.3 of each output's scale
-    L, P, _ = control.dlqe(Phi, Gamma, f16.C, np.diag(ubar**2), RN)  # process noise: the input scales
+    L, P, _ = control.dlqe(Phi, Gamma, f16.C, np.diag(ubar**2), RN, method="scipy")  # process noise: the input scales
     M = lqg.matrices
     np.testing.assert_allclose(M["Phi"], Phi, rtol=1e-10, atol=1e-13)
     np.testing.assert_allclose(M["Gamma"], Gamma, rtol=1e-10, atol=1e-13)
@@ -104,7 +106,7 @@ def test_lqi_gains_are_dlqr_on_the_plant_with_its_own_integrators(f16, lqi):
     Phi_a = np.block([[Phi, np.zeros((4, 2))], [T * C_z, np.eye(2)]])
     Gamma_a = np.vstack([Gamma, np.zeros((2, 2))])
     Q_a = np.block([[Q, np.zeros((4, 2))], [np.zeros((2, 4)), np.diag((2.0 * ybar[[1, 2]]) ** -2)]])
-    K_a, _, _ = control.dlqr(Phi_a, Gamma_a, Q_a, R)
+    K_a, _, _ = control.dlqr(Phi_a, Gamma_a, Q_a, R, method="scipy")
     np.testing.assert_allclose(lqi.matrices["K"], K_a[:, :4], rtol=1e-8, atol=1e-11)
     np.testing.assert_allclose(lqi.matrices["K_i"], K_a[:, 4:], rtol=1e-8, atol=1e-11)
     assert lqi.triple.outputs == ("q", "V", "theta", "int_V", "int_theta")

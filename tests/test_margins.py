@@ -131,7 +131,7 @@ def python_control_margins(d_or_parts, hz: float):
 
 def test_lqr_state_feedback_has_the_guaranteed_disk_and_matches_python_control():
     tr = thesis_triple("thesis-4.9.2")
-    K, _, _ = control.lqr(tr.A, tr.B, np.diag([10.0, 1.0, 1.0, 0.1]), np.eye(2))
+    K, _, _ = control.lqr(tr.A, tr.B, np.diag([10.0, 1.0, 1.0, 0.1]), np.eye(2), method="scipy")
     plant = DesignTriple(A=tr.A, B=tr.B, C=np.eye(4))
     hz = 2000.0  # near the continuous loop the guarantee is about
     mg = loop_margins(plant, StateFeedback(K), hz)

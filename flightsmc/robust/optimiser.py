@@ -127,6 +127,7 @@ def _finite(r: np.ndarray, J: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 # Method 2: eigenvector conditioning --------------------------------------------------------
 
 
+@np.errstate(over="ignore", invalid="ignore", divide="ignore")  # non-finite values are capped by _finite
 def kappa_residuals(prob: Problem, theta: np.ndarray, w: float) -> tuple[np.ndarray, np.ndarray]:
     """Residuals [sqrt(alpha)(kappa_i - 1); penalty; gain; B1] and their analytic Jacobian.
 
@@ -205,6 +206,7 @@ def _kron(X: np.ndarray, Z: np.ndarray) -> np.ndarray:
     )
 
 
+@np.errstate(over="ignore", invalid="ignore", divide="ignore")  # non-finite values are capped by _finite
 def lyapunov_residuals(
     prob: Problem, par: LyapunovParam, theta: np.ndarray, w: float
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -285,8 +287,10 @@ def levenberg_marquardt(
     a change of the designs, to be made on purpose with the thesis-reference tests re-judged, not
     in a refactor; this one keeps the behaviour.
     """
-    r, J = f(x)
-    cost = float(r @ r)
+    first = _evaluate(f, x)
+    if first is None:
+        return x
+    r, J, cost = first
     lam = 1e-3
     for _ in range(nfev - 1):
         g = J.T @ r
@@ -294,18 +298,18 @@ def levenberg_marquardt(
         d = np.diag(H).copy()
         d = np.maximum(d, 1e-12 * max(float(d.max()), 1e-300))
         try:
-            step = -np.linalg.solve(H + lam * np.diag(d), g)
+            with np.errstate(over="ignore", invalid="ignore"):
+                step = -np.linalg.solve(H + lam * np.diag(d), g)
         except np.linalg.LinAlgError:
-            lam *= 10.0
-            continue
-        x_new = x + step
-        r_new, J_new = f(x_new)
-        cost_new = float(r_new @ r_new)
-        if cost_new < cost:
+            step = None
+        trial = None if step is None else _evaluate(f, x + step)
+        if trial is not None and trial[2] < cost:
+            assert step is not None
+            r_new, J_new, cost_new = trial
             small = cost - cost_new <= 1e-12 * cost or float(step @ step) <= 1e-24 * (
                 1.0 + float(x @ x)
             )
-            x, r, J, cost = x_new, r_new, J_new, cost_new
+            x, r, J, cost = x + step, r_new, J_new, cost_new
             lam = max(lam / 3.0, 1e-9)
             if small:
                 break
@@ -314,6 +318,30 @@ def levenberg_marquardt(
             if lam > 1e12:
                 break
     return x
+
+
+def _evaluate(
+    f: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], x: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """``f(x)`` with its cost, or None where x, the cost or the Gauss–Newton matrix is not finite.
+
+    A step that overflows (a near-singular normal matrix at small damping gives one) is a failed
+    step, as one that raises the cost is: the iteration raises its damping instead of carrying
+    inf or NaN into the next eigen-decomposition, and never stands on a point whose J^T J it
+    cannot form.
+    """
+    if not np.isfinite(x).all():
+        return None
+    try:
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            r, J = f(x)
+            cost = float(r @ r)
+            gauss_newton_finite = bool(np.isfinite(J.T @ J).all())
+    except np.linalg.LinAlgError:
+        return None
+    if not (math.isfinite(cost) and gauss_newton_finite):
+        return None
+    return r, J, cost
 
 
 def minimise(
