@@ -182,6 +182,20 @@ def test_design_cli_writes_an_integral_static_design(tmp_path, capsys):
     assert load_design(tmp_path / "d.json").plant.outputs == ("q", "V", "theta")
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["static", "compensator"])
+def test_design_cli_with_integral_action_and_the_defaults_designs_the_f16(tmp_path, capsys, method):
+    """``flightsmc design t.json --integral theta,V`` with the defaults (flight tuning, the default region): the
+    Levenberg–Marquardt placement once overflowed here and ended in LinAlgError; now it designs, exit 0."""
+    path = f16_longitudinal_att().save(tmp_path / "t.json")
+    rc = main(["design", str(path), "--method", method, "--integral", "theta,V", "-o", str(tmp_path / "d.json")])
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err
+    assert "integral action on theta, V" in captured.out and "Traceback" not in captured.err
+    d = load_design(tmp_path / "d.json")
+    assert d.info["integral"] == ["theta", "V"] and d.info["sampled"]["spectral_radius"] < 1.0
+
+
 @pytest.mark.jsbsim
 def test_integral_static_smc_holds_theta_and_V_under_a_cg_shift():
     """JSBSim, CG 3 in aft, no turbulence, theta doublet and V step: steady-state error (last 10 s of 60 s)

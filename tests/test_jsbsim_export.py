@@ -174,7 +174,7 @@ def test_compensator_design_flown_in_jsbsim_matches_python(f16, config):
     from flightsmc.smc.compensator import CompensatorOptions, design_compensator
 
     tp, static = f16
-    design = design_compensator(static.triple, CompensatorOptions(order=1))
+    design = design_compensator(static.triple, CompensatorOptions(order=1, flight_tuning=False))  # the law, untuned
     assert design.method == "compensator" and np.shape(design.matrices["H"]) == (1, 1)
     design = SMCDesign.from_dict(json.loads(json.dumps(design.to_dict())))  # through the JSON format
     _assert_matches(fly(design, tp, config), fly_jsbsim_xml(design, tp, config))

@@ -21,10 +21,10 @@ RTOL = 1e-10
 
 CASES = {
     "static": ("static", STATIC),
-    "compensator": ("compensator", {"compensator_order": 1}),
+    "compensator": ("compensator", {"compensator_order": 1, "flight_tuning": False}),
     "observer": ("observer", {"flight_tuning": False}),
     "static+integral": ("static", STATIC | {"integral": "theta,V"}),
-    "compensator+integral": ("compensator", {"compensator_order": 1, "integral": "theta"}),
+    "compensator+integral": ("compensator", {"compensator_order": 1, "flight_tuning": False, "integral": "theta"}),
     "observer+integral": ("observer", {"flight_tuning": False, "integral": "theta,V"}),
 }
 
