@@ -58,7 +58,8 @@ def f16(trim_point):
 @pytest.fixture(scope="module")
 def main_job(trim_point):
     """The README main job's design: observer-based with integral action on theta and V."""
-    design = design_for(linearise(trim_point, MAIN.channel), method=MAIN.method, options=MAIN.options())
+    design = design_for(linearise(trim_point, MAIN.channel), method=MAIN.method,
+                        options={"controller_hz": MAIN.controller_hz, **MAIN.options()})
     assert design.method == "observer" and design.info["integral"] == ["theta", "V"]
     return design
 

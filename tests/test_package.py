@@ -56,7 +56,9 @@ def test_the_wheel_runs_the_whole_chain_from_an_empty_folder(installed):
     assert json.loads((work / "fly" / "summary.json").read_text())["runs"][0]["stable"]
     listing = _run([*fs, "scenario", "list"], work, env)
     assert "f16_longitudinal" in listing and "f16_thesis_lateral" in listing
-    _run([*fs, "scenario", "run", "f16_longitudinal", "--duration", "10", "--out", "sc"], work, env)
+    # A shipped scenario from the wheel's own data: the lateral one (its design takes seconds; the main job's tuned
+    # design, a minute, is flown from the source tree by tests/test_closed_loop.py).
+    _run([*fs, "scenario", "run", "f16_lateral", "--duration", "10", "--out", "sc"], work, env)
     rows = json.loads((work / "sc" / "summary.json").read_text())["runs"]
     assert len(rows) == 3 and all(r["stable"] for r in rows)
     assert sorted(p.name for p in work.iterdir()) == ["d.json", "fly", "sc", "t.json"]  # nothing else written
