@@ -370,3 +370,22 @@ def test_eigenvalue_conditions_are_one_for_a_normal_matrix_and_capped():
     # nu^2 = n sum kappa_i^2 (§4.6.2) on a non-normal matrix
     M = np.array([[-1.0, 5.0, 0.0], [0.0, -2.0, 3.0], [0.0, 0.0, -4.0]])
     assert robustness_measures(M).nu == pytest.approx(math.sqrt(3 * np.sum(eigenvalue_conditions(M) ** 2)), rel=1e-9)
+
+
+@pytest.mark.parametrize("beyond", ["raises", "inf", "nan"])
+def test_levenberg_marquardt_rejects_a_step_it_cannot_evaluate(beyond):
+    """A step into a region where the residual overflows (inf, NaN) or its evaluation raises LinAlgError (an
+    eigen-decomposition of a non-finite matrix) is a failed step: the damping rises and the iteration goes on from
+    the last good point, ending finite and lower, never in a traceback. Minimum of (x - 100)² with the domain
+    |x| <= 10: the undamped first step (to 99.9) is outside it."""
+    from flightsmc.robust.optimiser import levenberg_marquardt
+
+    def f(x):
+        if abs(x[0]) > 10:
+            if beyond == "raises":
+                raise np.linalg.LinAlgError("Array must not contain infs or NaNs")
+            return np.array([math.inf if beyond == "inf" else math.nan]), np.ones((1, 1))
+        return np.array([x[0] - 100.0]), np.ones((1, 1))
+
+    x = levenberg_marquardt(f, np.array([0.0]), 60)
+    assert np.isfinite(x).all() and 9.0 < x[0] <= 10.0

@@ -275,7 +275,8 @@ def levenberg_marquardt(
 
     :math:`x^{i+1} = x^i - [J^TJ + \\lambda_i \\,\\mathrm{diag}(J^TJ)]^{-1}J^T r` (Marquardt's
     scaled form of C.3 with :math:`\\omega_i = 1`): a step is kept only when it lowers the
-    cost, :math:`\\lambda_i` shrinks after a success and grows tenfold after a failure. At most
+    cost and its residual, cost and :math:`J^TJ` are finite (:func:`_evaluate`),
+    :math:`\\lambda_i` shrinks after a success and grows tenfold after a failure. At most
     ``nfev`` evaluations of ``f``, which returns the residual and its Jacobian.
 
     Why not :func:`scipy.optimize.least_squares`: it is a different iteration (MINPACK's trust

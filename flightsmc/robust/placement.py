@@ -172,6 +172,8 @@ class _Candidate:
 
 
 def _candidate(prob: Problem, K: np.ndarray, method: str) -> _Candidate:
+    if not np.isfinite(K).all():  # never chosen: _choose reports the best finite candidate, or a RegionError
+        return _Candidate(K, method, np.full(prob.n, np.nan + 0j), math.inf)
     poles = _sorted_poles(np.linalg.eigvals(prob.closed_loop(K)))
     v = prob.region.violation(poles)
     vmax = float(np.max(v)) if v.size else 0.0
