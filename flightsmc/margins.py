@@ -298,24 +298,40 @@ def design_margins(design: Any, hz: float, *, loop: SampledLoop | None = None) -
     return margins_of(loop, requirement_for(design, hz))
 
 
-def unmet(robustness: Mapping[str, Any]) -> list[str]:
-    """What of MIL-F-9490D's 6 dB / 45° (each loop, and all at once) and the 0.5–1.5 per-actuator
-    effectiveness a design's ``robustness`` does not meet, one phrase each."""
-    out: list[str] = []
+def requirement_table(robustness: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """Each hard requirement on a design's loop at the plant input, its figure and whether it is met.
+
+    MIL-F-9490D's 6 dB / 45° disk margins for each input's loop and for all inputs at once, and per input the
+    effectiveness range [0.5, 1.5] (:data:`EFFECTIVENESS_REQUIRED`) the loop must stay stable over. One row per
+    requirement: ``requirement`` (what), ``value`` (the design's figure), ``bound``, ``unit``, ``met``, ``text``
+    (the shortfall in words, for a row not met). Empty where the robustness has no margins (a design not yet
+    verified at a rate).
+    """
+    rows: list[dict[str, Any]] = []
     dm = robustness.get("disk_margin") or {}
     loops: Sequence[tuple[str, Mapping[str, float]]] = [*(dm.get("loop_at_a_time") or {}).items()]
     if dm.get("simultaneous"):
         loops = [*loops, ("all inputs at once", dm["simultaneous"])]
     for name, mg in loops:
-        if not mg["gain_db"] >= MIL_GAIN_DB:
-            out.append(f"{name}: gain margin {mg['gain_db']:.3g} dB < {MIL_GAIN_DB:g} dB")
-        if not mg["phase_deg"] >= MIL_PHASE_DEG:
-            out.append(f"{name}: phase margin {mg['phase_deg']:.3g} deg < {MIL_PHASE_DEG:g} deg")
+        gm, pm = float(mg["gain_db"]), float(mg["phase_deg"])
+        rows.append({"requirement": f"{name}: gain margin", "value": gm, "bound": MIL_GAIN_DB, "unit": "dB",
+                     "met": bool(gm >= MIL_GAIN_DB), "text": f"{name}: gain margin {gm:.3g} dB < {MIL_GAIN_DB:g} dB"})
+        rows.append({"requirement": f"{name}: phase margin", "value": pm, "bound": MIL_PHASE_DEG, "unit": "deg",
+                     "met": bool(pm >= MIL_PHASE_DEG),
+                     "text": f"{name}: phase margin {pm:.3g} deg < {MIL_PHASE_DEG:g} deg"})
     lo_req, hi_req = EFFECTIVENESS_REQUIRED
     for name, (lo, hi) in ((robustness.get("effectiveness_range") or {}).get("per_input") or {}).items():
-        if not (lo <= lo_req and hi >= hi_req):
-            out.append(f"{name}: effectiveness range [{lo:.3g}, {hi:.3g}] does not hold [{lo_req:g}, {hi_req:g}]")
-    return out
+        rows.append({"requirement": f"{name}: effectiveness range", "value": [float(lo), float(hi)],
+                     "bound": [lo_req, hi_req], "unit": "", "met": bool(lo <= lo_req and hi >= hi_req),
+                     "text": f"{name}: effectiveness range [{lo:.3g}, {hi:.3g}] does not hold "
+                             f"[{lo_req:g}, {hi_req:g}]"})
+    return rows
+
+
+def unmet(robustness: Mapping[str, Any]) -> list[str]:
+    """What of MIL-F-9490D's 6 dB / 45° (each loop, and all at once) and the 0.5–1.5 per-actuator
+    effectiveness a design's ``robustness`` does not meet, one phrase each (:func:`requirement_table`)."""
+    return [row["text"] for row in requirement_table(robustness) if not row["met"]]
 
 
 def elementwise_sensitivity(A: np.ndarray, B: np.ndarray, Acl: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:

@@ -20,7 +20,7 @@ from . import baseline
 from .analysis import analyze
 from .errors import DesignError
 from .integral import parse_outputs, with_integral_action
-from .margins import margins_of
+from .margins import margins_of, requirement_table
 from .robust import PoleRegion
 from .sampled import DEFAULT_CONTROLLER_HZ, check_design, design_loop, requirement_for
 from .smc import compensator, model_following, observer, static
@@ -205,7 +205,8 @@ def verified(design: SMCDesign, hz: float) -> SMCDesign:
 
     The loop is the design's runtime law on its plant as the runners step it (:mod:`flightsmc.sampled`);
     ``info["sampled"]`` gets :func:`~flightsmc.sampled.check_design`, ``robustness`` the ``disk_margin`` and
-    ``effectiveness_range`` of :mod:`flightsmc.margins`.
+    ``effectiveness_range`` of :mod:`flightsmc.margins`, ``info["requirements"]`` each hard requirement on them
+    with its figure and ``met`` (:func:`~flightsmc.margins.requirement_table`).
 
     Raises
     ------
@@ -225,5 +226,7 @@ def verified(design: SMCDesign, hz: float) -> SMCDesign:
             "a lower max_pole, a larger delta, or regions closer to the origin (abs_max)"
         )
     margins = margins_of(loop, requirement_for(design, hz))
-    return dataclasses.replace(design, info={**design.info, "sampled": sampled},
-                               robustness={**design.robustness, **margins.robustness()})
+    robustness = {**design.robustness, **margins.robustness()}
+    return dataclasses.replace(design, info={**design.info, "sampled": sampled,
+                                             "requirements": requirement_table(robustness)},
+                               robustness=robustness)

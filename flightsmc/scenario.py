@@ -22,6 +22,7 @@ from typing import Any
 from .errors import DesignError, FlightSmcError, SimulationError
 from .flight.closed_loop import Command, FlightConfig, FlightRun, Turbulence, fly
 from .formatting import format_complex
+from .margins import unmet
 from .record import write_recording
 from .safe_io import controller_frames, write_json
 from .smcdesign import SMCDesign
@@ -302,7 +303,8 @@ def run_scenario(spec: ScenarioSpec, *, out: Path, duration_s: float | None = No
                         tracked=spec.tracked, turbulence=spec.turbulence, backlash_compensation=backlash_compensation)
     rows = fly_points(design, ac, trims, base, out=out, name=spec.name, seed=seed, controller=controller, say=say)
     summary = {"scenario": spec.name, "aircraft": ac.name, "channel": spec.channel,
-               "design_point": spec.design_point, "method": design.method, "seed": seed, "runs": rows}
+               "design_point": spec.design_point, "method": design.method, "seed": seed,
+               "unmet_requirements": unmet(design.robustness), "runs": rows}
     write_json(out / "summary.json", summary, "summary file")
     if not quiet:
         print_table(summary)
@@ -353,6 +355,8 @@ def print_table(summary: Mapping[str, Any]) -> None:
                         f"{r['inputs'][i]['rate_limited_fraction']:<4.2f}" for i in ins)
         line += f"{r['saturation_fraction']:>6.2f}{r['chattering']:>9.3f}  {r['end_reason']}"
         print(line)
+    if summary.get("unmet_requirements"):
+        print("the design is below its requirements: " + "; ".join(summary["unmet_requirements"]))
 
 
 def scenario_main(spec: ScenarioSpec, doc: str, argv: Sequence[str] | None = None) -> int:
@@ -453,7 +457,7 @@ def fly_design_file(path: str | Path, *, points: Sequence[str] | None, out: Path
     rows = fly_points(design, ac, trims, config, out=out, name=name, seed=seed, controller=controller, say=say)
     summary = {"design": str(path), "aircraft": ac.name, "channel": op["channel"],
                "design_point": op.get("flight_point"), "method": design.method, "seed": seed,
-               "controller": controller, "runs": rows}
+               "controller": controller, "unmet_requirements": unmet(design.robustness), "runs": rows}
     write_json(out / "summary.json", summary, "summary file")
     if not quiet:
         print_table(summary)

@@ -146,7 +146,9 @@ def test_design_takes_the_observers_switching_gain(tmp_path, capsys):
     # main job's method_options do; a method without K_gamma refuses it with a message, exit 2, no traceback.
     path = thesis_triple("thesis-6.7.2").save(tmp_path / "t672.json")
     out = tmp_path / "d.json"
-    assert main(["design", str(path), "--method", "observer", "--delta", "30", "--K-gamma", "0.3", "-o", str(out)]) == 0
+    # The §6.7.2 design misses the MIL margins; --accept-unmet writes it (the refusal is tested in test_margins).
+    assert main(["design", str(path), "--method", "observer", "--delta", "30", "--K-gamma", "0.3", "--accept-unmet",
+                 "-o", str(out)]) == 0
     d = json.loads(out.read_text())
     assert d["gains"]["K_gamma"] == 0.3 and d["gains"]["delta"] == 30.0
     assert d["info"]["injection_gain"] == pytest.approx(0.01, rel=1e-12)

@@ -129,6 +129,8 @@ def test_fly_command_writes_rows_with_every_field(f16_long_design, tmp_path, cap
     assert rc == 0
     summary = json.loads((out / "summary.json").read_text())
     assert [r["flight_point"] for r in summary["runs"]] == ["mach=0.3,alt_ft=5000", "mach=0.45,alt_ft=10000"]
+    # What the design misses of its requirements travels with its flights (the design file's own table).
+    assert summary["unmet_requirements"] == [r["text"] for r in design.info["requirements"] if not r["met"]]
     for row in summary["runs"]:
         assert row["stable"] and row["end_reason"] == "completed"
         assert set(row["inputs"]) == {"elevator", "throttle"}

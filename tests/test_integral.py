@@ -176,8 +176,9 @@ def test_design_cli_integral_errors_exit_2_with_one_line(tmp_path, capsys, args,
 
 def test_design_cli_writes_an_integral_static_design(tmp_path, capsys):
     path = f16_longitudinal_att().save(tmp_path / "t.json")
+    # With this region the tuned design ends 0.5 deg short of the 45 deg phase margin: --accept-unmet writes it.
     rc = main(["design", str(path), "--method", "static", "--region", "re_max=-0.5,abs_max=10", "--integral",
-               "theta,V", "-o", str(tmp_path / "d.json")])
+               "theta,V", "--accept-unmet", "-o", str(tmp_path / "d.json")])
     assert rc == 0 and "integral action on theta, V" in capsys.readouterr().out
     assert load_design(tmp_path / "d.json").plant.outputs == ("q", "V", "theta")
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import warnings
 from dataclasses import dataclass, replace
 
@@ -24,7 +25,7 @@ from reference_systems import thesis_examples, thesis_triple
 
 from flightsmc.cli import main
 from flightsmc.errors import DesignError
-from flightsmc.margins import EFFECTIVENESS_CAP, loop_margins, unmet
+from flightsmc.margins import EFFECTIVENESS_CAP, loop_margins, requirement_table, unmet
 from flightsmc.methods import design
 from flightsmc.sampled import DEFAULT_MIN_DECAY, design_loop
 from flightsmc.smcdesign import SMCDesign, load_design
@@ -226,17 +227,48 @@ def test_unmet_names_each_shortfall():
                           "throttle: effectiveness range [0.6, 10] does not hold [0.5, 1.5]"]
 
 
-def test_design_command_prints_the_margin_block(tmp_path, capsys):
+def test_requirement_table_gives_each_figure_and_whether_it_is_met():
+    rob = {"disk_margin": {"loop_at_a_time": {"elevator": {"gain_db": 5.0, "phase_deg": 50.0}},
+                           "simultaneous": {"gain_db": 6.0, "phase_deg": 44.0}},
+           "effectiveness_range": {"common": [0.4, 2.0], "per_input": {"elevator": [0.5, 1.5]}}}
+    rows = {r["requirement"]: r for r in requirement_table(rob)}
+    assert {k: (r["value"], r["bound"], r["unit"], r["met"]) for k, r in rows.items()} == {
+        "elevator: gain margin": (5.0, 6.0, "dB", False), "elevator: phase margin": (50.0, 45.0, "deg", True),
+        "all inputs at once: gain margin": (6.0, 6.0, "dB", True),
+        "all inputs at once: phase margin": (44.0, 45.0, "deg", False),
+        "elevator: effectiveness range": ([0.5, 1.5], [0.5, 1.5], "", True)}
+    assert requirement_table({}) == []
+
+
+def _thesis_671_file(tmp_path):
     e = thesis_examples()["thesis-6.7.1"]
     path = tmp_path / "t.json"
     path.write_text(json.dumps({"format": "flightsmc.triple/1", "A": e["A"], "B": e["B"], "C": e["C"]}))
-    assert main(["design", str(path), "-o", str(tmp_path / "d.json")]) == 0
+    return path
+
+
+def test_design_below_its_requirements_is_refused_and_nothing_is_written(tmp_path, capsys):
+    """The thesis §6.7.1 observer design with the defaults has about 2 dB of gain margin: exit 2, one line on stderr
+    naming the first shortfall with its figure, no design file; the report is still printed."""
+    rc = main(["design", str(_thesis_671_file(tmp_path)), "-o", str(tmp_path / "d.json")])
+    captured = capsys.readouterr()
+    assert rc == 2 and not (tmp_path / "d.json").exists()
+    assert captured.err.count("\n") == 1
+    assert re.search(r"below its requirements: u1: gain margin [0-9.]+ dB < 6 dB \(and \d+ more", captured.err)
+    assert "--accept-unmet" in captured.err and "MIL-F-9490D 6 dB / 45 deg" in captured.out
+
+
+def test_design_command_prints_the_margin_block(tmp_path, capsys):
+    path = _thesis_671_file(tmp_path)
+    assert main(["design", str(path), "--accept-unmet", "-o", str(tmp_path / "d.json")]) == 0
     out = capsys.readouterr().out
     d = load_design(tmp_path / "d.json")
     dm = d.robustness["disk_margin"]["loop_at_a_time"]["u1"]
     assert "margins at the plant input" in out and "all at once" in out
     assert f"GM {dm['gain_db']:6.3g} dB  PM {dm['phase_deg']:6.3g} deg" in out
     assert "MIL-F-9490D 6 dB / 45 deg and effectiveness 0.5-1.5: not met" in out  # the 6.7.1 observer: ~2 dB
+    rows = d.info["requirements"]  # written with --accept-unmet: the file says what is not met
+    assert [r["text"] for r in rows if not r["met"]] == unmet(d.robustness) and "below its requirements" in out
 
 
 @pytest.mark.jsbsim

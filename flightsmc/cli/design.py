@@ -12,7 +12,7 @@ from ..errors import SimulationError
 from ..formatting import format_complex
 from ..safe_io import StagedOutputs, cli_number, json_text
 
-__all__ = ["register", "parse_vector", "design_triple", "margin_lines", "MAX_DURATION_S", "MAX_STATE"]
+__all__ = ["register", "parse_vector", "design_triple", "design_report", "margin_lines", "MAX_DURATION_S", "MAX_STATE"]
 
 #: Longest simulated or flown time accepted on the command line [s] (one hour).
 #: Largest |x0_i| accepted for a linear simulation (deviation from trim, the state's unit).
@@ -53,6 +53,8 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def _cmd_design(args: argparse.Namespace) -> int:
+    from ..errors import DesignError
+    from ..margins import unmet
     from ..scenario import parse_assignments
     from ..triple import load_triple
 
@@ -69,38 +71,51 @@ def _cmd_design(args: argparse.Namespace) -> int:
                                sensor_noise=parse_assignments(args.sensor_noise, "--sensor-noise") or None,
                                limit_sigmas=args.limit_sigmas,
                                flight_tuning=False if args.no_flight_tuning else None)
+        for line in design_report(design):
+            print(line)
+        missed = unmet(design.robustness)
+        if missed and not args.accept_unmet:
+            more = f" (and {len(missed) - 1} more, listed above)" if len(missed) > 1 else ""
+            raise DesignError(f"the {design.method} design is below its requirements: {missed[0]}{more}; nothing "
+                              f"written. Try another --method, --region or --controller-hz, or --accept-unmet to "
+                              "write it with its unmet requirements recorded")
         design.save(staged.path(args.output))
-    print(f"method: {design.method} - {design.info.get('reason', '')}")
+    print(f"wrote {args.output}" + (f" (below its requirements: {len(missed)} unmet, recorded in the file)"
+                                    if missed else ""))
+    return 0
+
+
+def design_report(design) -> list[str]:
+    """What ``flightsmc design`` prints of a design: method, sliding poles, robustness, margins, tuning."""
+    lines = [f"method: {design.method} - {design.info.get('reason', '')}"]
     if design.info.get("integral"):
-        print(f"integral action on {', '.join(design.info['integral'])} (designed on the augmented triple: "
-              f"{', '.join(design.triple.outputs)})")
-    print(f"sliding poles: {format_complex(design.sliding_poles, empty='none (no switching function)')}")
+        lines.append(f"integral action on {', '.join(design.info['integral'])} (designed on the augmented triple: "
+                     f"{', '.join(design.triple.outputs)})")
+    lines.append(f"sliding poles: {format_complex(design.sliding_poles, empty='none (no switching function)')}")
     measures = {k: v for k, v in design.robustness.items() if k not in ("disk_margin", "effectiveness_range")}
     if measures:
-        print("robustness of the sliding matrix: " + "  ".join(f"{k}={v:.4g}" for k, v in measures.items()))
+        lines.append("robustness of the sliding matrix: " + "  ".join(f"{k}={v:.4g}" for k, v in measures.items()))
     if "lambda_max_L" in design.info:
-        print(f"lambda_max(L(N)) = {design.info['lambda_max_L']:.4g}   ||N|| = {design.info['N_norm']:.4g}")
+        lines.append(f"lambda_max(L(N)) = {design.info['lambda_max_L']:.4g}   ||N|| = {design.info['N_norm']:.4g}")
         if design.info.get("L_obstruction", 0.0) > 1e-9:
-            print(f"  no N gives L(N) <= 0 here: F C A does not vanish on ker C "
-                  f"(relative size {design.info['L_obstruction']:.3g}, eq. 4.81); N trades lambda_max against ||N||")
+            lines.append(f"  no N gives L(N) <= 0 here: F C A does not vanish on ker C (relative size "
+                         f"{design.info['L_obstruction']:.3g}, eq. 4.81); N trades lambda_max against ||N||")
     if design.info.get("closed_loop_poles"):
         cl = max(abs(complex(*p)) for p in design.info["closed_loop_poles"])
-        print(f"fastest closed-loop pole |lambda| = {cl:.4g} rad/s")
-    for line in margin_lines(design):
-        print(line)
-    for warning in design.info.get("warnings", []):
-        print(f"warning: {warning}")
+        lines.append(f"fastest closed-loop pole |lambda| = {cl:.4g} rad/s")
+    lines += margin_lines(design)
+    lines += [f"warning: {warning}" for warning in design.info.get("warnings", [])]
     tuning = design.info.get("flight_tuning")
     if tuning:
         rms = tuning["predicted"].get("rms", {})
         final = tuning["cost"] if tuning["cost"] is not None else tuning["cost_nominal"]
         robust = tuning.get("robust_to_effectiveness", True)
-        print(f"flight tuning for {tuning['predicted']['turbulence']} turbulence (cost {tuning['cost_initial']:.3g} -> "
-              f"{final:.3g}{'' if robust else ', nominal only: no design kept the degraded plant stable'}); "
-              "predicted RMS: " + ", ".join(f"{k} {v:.3g}" for k, v in rms.get("outputs", {}).items()) + "; inputs "
-              + ", ".join(f"{k} {v:.3g} ({rms['input_rates'][k]:.3g}/s)" for k, v in rms.get("inputs", {}).items()))
-    print(f"wrote {args.output}")
-    return 0
+        lines.append(
+            f"flight tuning for {tuning['predicted']['turbulence']} turbulence (cost {tuning['cost_initial']:.3g} -> "
+            f"{final:.3g}{'' if robust else ', nominal only: no design kept the degraded plant stable'}); "
+            "predicted RMS: " + ", ".join(f"{k} {v:.3g}" for k, v in rms.get("outputs", {}).items()) + "; inputs "
+            + ", ".join(f"{k} {v:.3g} ({rms['input_rates'][k]:.3g}/s)" for k, v in rms.get("inputs", {}).items()))
+    return lines
 
 
 def margin_lines(design) -> list[str]:
@@ -235,6 +250,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "filter of this crossover, e.g. V=0.1 (gusts are not chased)")
     p.add_argument("--no-flight-tuning", dest="no_flight_tuning", action="store_true",
                    help="keep the region-based design (no tuning for turbulence, actuator limits and margins)")
+    p.add_argument("--accept-unmet", dest="accept_unmet", action="store_true",
+                   help="write a design that misses a hard requirement (MIL-F-9490D 6 dB / 45 deg disk margins, "
+                        "effectiveness 0.5-1.5 per input); without it such a design is refused: exit 2, "
+                        "nothing written")
     p.add_argument("-o", "--output", default="design.json", help="design JSON to write")
     p.set_defaults(func=_cmd_design)
 
