@@ -214,7 +214,8 @@ def fly_points(design: SMCDesign, ac: Any, trims: Sequence[Any], base: FlightCon
         stem = stem_of(tp.flight_point.label)
         design_point = design.triple.operating_point.get("flight_point")
         info = {"scenario": name, "aircraft": ac.name, "channel": design.triple.operating_point.get("channel"),
-                "design_point": design_point, "method": design.method, "seed": run_seed, "controller": controller}
+                "design_point": design_point, "method": design.method, "seed": run_seed, "controller": controller,
+                "unmet_requirements": "; ".join(unmet(design.robustness)) or None}
         where = "" if controller == "python" else f" · {controller}"
         title = f"{name} · {ac.name} · {design.method}{where} · {tp.flight_point.label}"
         rrd = write_recording(out / f"{stem}.rrd", run.record(title, info),

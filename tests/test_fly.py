@@ -146,6 +146,28 @@ def test_fly_command_writes_rows_with_every_field(f16_long_design, tmp_path, cap
     assert metrics["flight_point"] == "mach=0.3,alt_ft=5000" and metrics["design_point"] == "mach=0.3,alt_ft=5000"
 
 
+@pytest.mark.jsbsim
+def test_a_design_below_its_requirements_says_so_in_its_flights(f16_long_design, tmp_path):
+    """A design written with --accept-unmet (here: its gain margins set below 6 dB) carries the shortfall into
+    fly's summary.json and each recording's ``run`` property."""
+    from rrd_reader import read_properties
+
+    from flightsmc.margins import unmet
+
+    _, design = f16_long_design
+    dm = design.robustness["disk_margin"]
+    low = {"loop_at_a_time": {k: {**v, "gain_db": 3.0} for k, v in dm["loop_at_a_time"].items()},
+           "simultaneous": {**dm["simultaneous"], "gain_db": 2.5}}
+    weak = replace(design, robustness={**design.robustness, "disk_margin": low})
+    missed = unmet(weak.robustness)
+    assert missed[0] == "elevator: gain margin 3 dB < 6 dB" and len(missed) == 3
+    out = tmp_path / "fly"
+    assert main(["fly", str(weak.save(tmp_path / "d.json")), "--duration", "2", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["unmet_requirements"] == missed
+    assert read_properties(summary["runs"][0]["rrd"])["run"]["unmet_requirements"] == "; ".join(missed)
+
+
 @pytest.mark.parametrize("args, match", [
     (["--duration", "nan"], "--duration: expected a finite number > 0"),
     (["--controller-hz", "0"], "--controller-hz: expected a finite number > 0"),
