@@ -77,7 +77,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
         if missed and not args.accept_unmet:
             more = f" (and {len(missed) - 1} more, listed above)" if len(missed) > 1 else ""
             raise DesignError(f"the {design.method} design is below its requirements: {missed[0]}{more}; nothing "
-                              f"written. Try another --method, --region or --controller-hz, or --accept-unmet to "
+                              "written. Try another --method, --region or --controller-hz, or --accept-unmet to "
                               "write it with its unmet requirements recorded")
         design.save(staged.path(args.output))
     print(f"wrote {args.output}" + (f" (below its requirements: {len(missed)} unmet, recorded in the file)"
