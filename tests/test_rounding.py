@@ -27,11 +27,13 @@ def _perturbed(triple, seed: int, eps: float = 1e-9):
 
 
 def _figures(d):
+    """Sliding poles, the tuning's predicted RMS (none for a design without flight tuning), the sampled spectral
+    radius and the simultaneous disk phase margin at the plant input (every verified design has the last two)."""
     poles = np.sort_complex(np.asarray(d.sliding_poles))
     pred = d.info.get("flight_tuning", {}).get("predicted") or {}
     rms = {f"{kind}:{signal}": v for kind in ("outputs", "inputs", "input_rates")
            for signal, v in pred.get("rms", {}).get(kind, {}).items()}
-    pm = pred.get("disk_margin_unstructured", {}).get("phase_deg")
+    pm = d.robustness["disk_margin"]["simultaneous"]["phase_deg"]
     return poles, rms, d.info["sampled"]["spectral_radius"], pm
 
 
@@ -52,5 +54,4 @@ def test_a_design_does_not_hinge_on_rounding(case):
         for k, v in rms.items():
             assert v == pytest.approx(nominal[1][k], rel=RMS_RTOL), f"{case}: predicted RMS of {k} moved"
         assert abs(rho - nominal[2]) <= RHO_ATOL, f"{case}: sampled spectral radius moved"
-        if pm is not None:
-            assert abs(pm - nominal[3]) <= PM_ATOL, f"{case}: disk phase margin moved"
+        assert abs(pm - nominal[3]) <= PM_ATOL, f"{case}: disk phase margin moved"
