@@ -130,6 +130,36 @@ def disk_margin_fast(G: np.ndarray) -> tuple[float, float]:
     return alpha, math.degrees(2.0 * math.atan(alpha / 2.0))
 
 
+@np.errstate(over="ignore", invalid="ignore")  # a diverging series is reported as None
+def discrete_lyapunov_stack(A: np.ndarray, Q: np.ndarray, *, max_doublings: int = 64) -> np.ndarray | None:
+    """P = Σ_k A^k Q (A^k)ᵀ, the solution of P = A P Aᵀ + Q, for a stack (k, N, N) of stable A.
+
+    By doubling (Smith's iteration): P ← P + A P Aᵀ, A ← A², each step summing twice as many terms, until
+    A's powers have decayed (max |A^{2^j}| < 1e-12); batched over the stack with no factorisation, so that a
+    search scores all its effectiveness factors in one pass. None when the powers have not decayed after
+    ``max_doublings`` steps (spectral radius within about 1e-17 of 1) or turned non-finite.
+    """
+    P, Ak = Q.copy(), A.copy()
+    for _ in range(max_doublings):
+        P = P + Ak @ P @ np.swapaxes(Ak, 1, 2)
+        Ak = Ak @ Ak
+        size = float(np.max(np.abs(Ak)))
+        if not math.isfinite(size):
+            return None
+        if size < 1e-12:
+            return 0.5 * (P + np.swapaxes(P, 1, 2))
+    return None
+
+
+def disk_margin_stack(G: np.ndarray) -> np.ndarray:
+    """The phase margin [deg] of :func:`disk_margin_fast` for each of a stack of loops, G (L, k, m, m)."""
+    m = G.shape[-1]
+    S = np.linalg.inv(np.eye(m) + G)
+    sv = np.linalg.svd(S - 0.5 * np.eye(m), compute_uv=False)[..., 0]
+    alpha = 1.0 / np.max(sv, axis=1)
+    return np.degrees(2.0 * np.arctan(alpha / 2.0))
+
+
 @dataclass
 class TuningProblem:
     """The fixed part of a tuning: the plant discretised with its turbulence at one controller rate.
@@ -212,6 +242,9 @@ class TuningProblem:
         nyq = math.pi * self.hz
         self.omega = np.logspace(-2.0, math.log10(0.98 * nyq), 60)
         self.z = np.exp(1j * self.omega * self.T)
+        #: The plant's frequency response C (zI - Φ)⁻¹ Γ on :attr:`z`, (k, p, m).
+        self.P_z = t.C @ np.linalg.solve(self.z[:, None, None] * np.eye(n) - self.Phi,
+                                         np.broadcast_to(self.Gam, (len(self.z), *self.Gam.shape)))
 
     # ---- measures -----------------------------------------------------------------------------
 
@@ -229,29 +262,80 @@ class TuningProblem:
         """The largest spectral radius allowed: exp(-decay_rate T)."""
         return math.exp(-self.objective.decay_rate * self.T)
 
+    def _closed_loops(self, loops: Sequence[DiscreteLoop], factors: Sequence[float]
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """(A_cl, Q_cl), each (L, k, N, N): the sampled loop of [x; x_g; x_c] of each of the L ``loops`` (one law's
+        controller size) with every input's effectiveness scaled by each of the k ``factors``, and the covariance
+        of its noise per step (turbulence and sensor noise)."""
+        g = np.asarray(factors, dtype=float)[None, :, None, None]
+        Cl, nf, nc = self.Cy_law, self.Phi_f.shape[0], loops[0].H_x.shape[0]
+        H_x = np.stack([lp.H_x for lp in loops])
+        H_y = np.stack([lp.H_y for lp in loops])
+        GD = self.Gam_f @ np.stack([lp.D_u for lp in loops])
+        GC = self.Gam_f @ np.stack([lp.C_u for lp in loops])
+        L, N = len(loops), nf + nc
+        base = np.zeros((L, N, N))
+        base[:, :nf, :nf] = self.Phi_f
+        base[:, nf:, :nf] = H_y @ Cl
+        base[:, nf:, nf:] = H_x
+        push = np.zeros((L, N, N))
+        push[:, :nf, :nf] = GD @ Cl
+        push[:, :nf, nf:] = GC
+        A_cl = base[:, None] + g * push[:, None]
+        # Sensor noise v enters u through D_u and the next state through Γ D_u (scaled with Γ) and H_y.
+        Np, Nl = GD * self.noise_sd, H_y * self.noise_sd
+        T = lambda M: np.swapaxes(M, -1, -2)  # noqa: E731
+        Q = np.zeros((L, len(factors), N, N))
+        Q[:, :, :nf, :nf] = self.Q_f + g * g * (Np @ T(Np))[:, None]
+        Q[:, :, :nf, nf:] = g * (Np @ T(Nl))[:, None]
+        Q[:, :, nf:, :nf] = T(Q[:, :, :nf, nf:])
+        Q[:, :, nf:, nf:] = (Nl @ T(Nl))[:, None]
+        return A_cl, Q
+
+    def _plant_rows(self, nc: int) -> np.ndarray:
+        """Indices of [x; x_c] in [x; x_g; x_c]: the loop without the (stable, unforced by it) turbulence states."""
+        n, nf = self.triple.n, self.Phi_f.shape[0]
+        return np.r_[0:n, nf:nf + nc]
+
+    def _rms(self, loops: Sequence[DiscreteLoop], A_cl: np.ndarray, Q: np.ndarray, factors: Sequence[float]
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """(σ_y, σ_u, σ_u̇, P), each with leading axes (L, k) over ``loops`` and ``factors``, of the stable loops
+        ``A_cl`` (:meth:`_closed_loops`); None when a Lyapunov series does not converge (a loop on the edge of
+        stability)."""
+        L, k, N = A_cl.shape[0], A_cl.shape[1], A_cl.shape[2]
+        P = discrete_lyapunov_stack(A_cl.reshape(L * k, N, N), Q.reshape(L * k, N, N))
+        if P is None:
+            return None
+        P = P.reshape(L, k, N, N)
+        g = np.asarray(factors, dtype=float)[None, :, None, None]
+        Cl = self.Cy_law
+        D_u = np.stack([lp.D_u for lp in loops])
+        U = np.concatenate([D_u @ Cl, np.stack([lp.C_u for lp in loops])], axis=2)[:, None]  # (L, 1, m, N)
+        Y = np.hstack([self.Cy_f, np.zeros((self.Cy_f.shape[0], N - Cl.shape[1]))])
+        dU = U @ (A_cl - np.eye(N))
+        Du_v = (D_u * self.noise_sd)[:, None]  # (L, 1, m, p)
+        H_y_v = np.stack([lp.H_y for lp in loops])[:, None] * self.noise_sd
+        Nv = np.concatenate([g * (self.Gam_f @ Du_v), np.broadcast_to(H_y_v, (L, k, *H_y_v.shape[2:]))], axis=2)
+        cross = -np.sum((U @ Nv) * Du_v, axis=3)  # v_k is in x_{k+1} and, with a minus, in Δu_k
+        dv2 = np.sum(Du_v**2, axis=3)
+        quad = lambda M, X: np.einsum("...ij,...jl,...il->...i", M, X, M)  # noqa: E731
+        sy = np.sqrt(np.maximum(np.einsum("ij,...jl,il->...i", Y, P, Y), 0.0))
+        su = np.sqrt(np.maximum(quad(np.broadcast_to(U, (L, k, *U.shape[2:])), P) + dv2, 0.0))
+        sdu = np.sqrt(np.maximum(quad(dU, P) + quad(np.broadcast_to(U, (L, k, *U.shape[2:])), Q)
+                                 + 2 * dv2 + 2 * cross, 0.0)) / self.T
+        return sy, su, sdu, P
+
     def turbulence_rms(self, loop: DiscreteLoop, effectiveness: float = 1.0
                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
         """(σ_y, σ_u, σ_u̇ of the commanded inputs, covariance of [x; x_g; x_c]) in the design turbulence
         and sensor noise (as :func:`~flightsmc.gusts.closed_loop_rms`: the noise v_k enters u_k through
         D_u and the next state through Γ D_u and H_y), or None if unstable."""
-        Cy, Cl, Phi, Gam = self.Cy_f, self.Cy_law, self.Phi_f, self.Gam_f * effectiveness
-        nc = loop.H_x.shape[0]
-        Acl = np.block([[Phi + Gam @ loop.D_u @ Cl, Gam @ loop.C_u], [loop.H_y @ Cl, loop.H_x]])
-        if np.max(np.abs(np.linalg.eigvals(Acl))) >= 1.0:
+        A_cl, Q = self._closed_loops([loop], (effectiveness,))
+        rows = self._plant_rows(loop.H_x.shape[0])
+        if np.max(np.abs(np.linalg.eigvals(A_cl[0, 0][np.ix_(rows, rows)]))) >= 1.0:
             return None
-        Nv = np.vstack([Gam @ loop.D_u, loop.H_y]) * self.noise_sd
-        Du_v = loop.D_u * self.noise_sd
-        Qcl = sla.block_diag(self.Q_f, np.zeros((nc, nc))) + Nv @ Nv.T
-        P = sla.solve_discrete_lyapunov(Acl, Qcl)
-        Y = np.hstack([Cy, np.zeros((Cy.shape[0], nc))])
-        U = np.hstack([loop.D_u @ Cl, loop.C_u])
-        dU = U @ (Acl - np.eye(Acl.shape[0]))
-        cross = -np.sum((U @ Nv) * Du_v, axis=1)  # v_k is in x_{k+1} and, with a minus, in Δu_k
-        sy = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", Y, P, Y), 0.0))
-        su = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", U, P, U) + np.sum(Du_v**2, axis=1), 0.0))
-        sdu = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", dU, P, dU) + np.einsum("ij,jk,ik->i", U, Qcl, U)
-                                 + 2 * np.sum(Du_v**2, axis=1) + 2 * cross, 0.0)) / self.T
-        return sy, su, sdu, P
+        r = self._rms([loop], A_cl, Q, (effectiveness,))
+        return None if r is None else (r[0][0, 0], r[1][0, 0], r[2][0, 0], r[3][0, 0])
 
     def signal_rms(self, loop: DiscreteLoop, M_y: np.ndarray, M_c: np.ndarray) -> float:
         """RMS norm of the vector M_y y + M_c x_c (y the law's measured input) in the design turbulence."""
@@ -273,41 +357,50 @@ class TuningProblem:
 
     def loop_frequency_response(self, loop: DiscreteLoop) -> np.ndarray:
         """G(e^{jωT}) = -K P at the plant input, (k, m, m), on :attr:`omega`."""
-        C, n, nc, k = self.triple.C, self.triple.n, loop.H_x.shape[0], len(self.z)
-        zI = self.z[:, None, None]
-        P = C @ np.linalg.solve(zI * np.eye(n) - self.Phi, np.broadcast_to(self.Gam, (k, *self.Gam.shape)))
+        return self._loop_frequency_responses([loop])[0]
+
+    def _loop_frequency_responses(self, loops: Sequence[DiscreteLoop]) -> np.ndarray:
+        """G(e^{jωT}) of each of ``loops`` (one controller size), (L, k, m, m)."""
+        nc, k = loops[0].H_x.shape[0], len(self.z)
+        D_u = np.stack([lp.D_u for lp in loops])[:, None]
         if nc:
-            K = loop.C_u @ np.linalg.solve(zI * np.eye(nc) - loop.H_x,
-                                           np.broadcast_to(loop.H_y, (k, *loop.H_y.shape))) + loop.D_u
+            zI = self.z[None, :, None, None] * np.eye(nc)
+            H_y = np.stack([lp.H_y for lp in loops])[:, None]
+            X = np.linalg.solve(zI - np.stack([lp.H_x for lp in loops])[:, None],
+                                np.broadcast_to(H_y, (len(loops), k, *H_y.shape[2:])))
+            K = np.stack([lp.C_u for lp in loops])[:, None] @ X + D_u
         else:
-            K = np.broadcast_to(loop.D_u, (k, *loop.D_u.shape))
-        return -K @ P
+            K = np.broadcast_to(D_u, (len(loops), k, *D_u.shape[2:]))
+        return -K @ self.P_z
 
     def cost(self, loops: Sequence[DiscreteLoop], *, controller_unstable: float = 0.0,
              factors: Sequence[float] | None = None) -> float:
         """J of the module notes, worst over ``loops`` (the same law at several injection levels of its
         boundary layer: the design must be good over the whole sector, not at one gain), summed over the
         effectiveness ``factors`` (the objective's by default)."""
-        worst = 0.0
-        need = self.required_radius()
-        for loop in loops:
-            J = 0.0
-            for g in (self.objective.effectiveness if factors is None else factors):
-                rho = self.spectral_radius(loop, g)
-                bound = need if g == 1.0 else 1.0  # a degraded plant must stay stable; the decay is for the nominal
-                if rho >= bound:
-                    return INFEASIBLE * (1.0 + rho - bound)
-                r = self.turbulence_rms(loop, g)
-                if r is None:
-                    return INFEASIBLE
-                sy, su, sdu, _ = r
-                pos, rate = self.objective.limit_sigmas * su / self.headroom, 2 * sdu / self.rate
-                over = np.sum(np.maximum(pos - 1.0, 0.0) ** 2) + np.sum(np.maximum(rate - 1.0, 0.0) ** 2)
-                J += float(np.sum((sy / self.y_scale) ** 2) + np.sum(pos**2) + np.sum(rate**2) + LIMIT_WEIGHT * over)
-            _, pm = disk_margin_fast(self.loop_frequency_response(loop))
-            J += 0.05 * max(0.0, self.objective.phase_margin_deg - pm) ** 2 / self.objective.phase_margin_deg
-            worst = max(worst, J)
-        return worst + 10.0 * max(0.0, controller_unstable)
+        factors = tuple(self.objective.effectiveness if factors is None else factors)
+        # A degraded plant must stay stable; the decay is for the nominal.
+        bound = np.array([self.required_radius() if g == 1.0 else 1.0 for g in factors])
+        A_cl, Q = self._closed_loops(loops, factors)
+        rows = self._plant_rows(loops[0].H_x.shape[0])
+        rho = np.max(np.abs(np.linalg.eigvals(A_cl[:, :, rows[:, None], rows[None, :]])), axis=2)
+        for rho_l in rho:  # the first loop that fails decides, as a search's penalty must be well defined
+            if np.any(rho_l >= bound):
+                i = int(np.argmax(rho_l - bound))
+                return INFEASIBLE * (1.0 + float(rho_l[i] - bound[i]))
+        r = self._rms(loops, A_cl, Q, factors)
+        if r is None:
+            return INFEASIBLE
+        sy, su, sdu, _ = r
+        pos, rate = self.objective.limit_sigmas * su / self.headroom, 2 * sdu / self.rate
+        over = (np.sum(np.maximum(pos - 1.0, 0.0) ** 2, axis=(1, 2))
+                + np.sum(np.maximum(rate - 1.0, 0.0) ** 2, axis=(1, 2)))
+        J = (np.sum((sy / self.y_scale) ** 2, axis=(1, 2)) + np.sum(pos**2, axis=(1, 2))
+             + np.sum(rate**2, axis=(1, 2)) + LIMIT_WEIGHT * over)
+        pm = disk_margin_stack(self._loop_frequency_responses(loops))
+        target = self.objective.phase_margin_deg
+        J = J + 0.05 * np.maximum(0.0, target - pm) ** 2 / target
+        return float(np.max(J)) + 10.0 * max(0.0, controller_unstable)
 
     def report(self, loop: DiscreteLoop) -> dict[str, Any]:
         """The predicted turbulence response and margins of one loop (for ``info``)."""

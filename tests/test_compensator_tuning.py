@@ -110,3 +110,20 @@ def test_the_static_design_embedded_as_a_first_compensator_flies_the_static_loop
     np.testing.assert_allclose(loop.C_u, 0.0, atol=1e-12)
     problem, _ = tuning_problems(triple, opts)
     assert problem.spectral_radius(loop) < 1.0
+
+
+@pytest.mark.jsbsim
+def test_the_tuned_compensator_state_stays_in_the_surface_it_was_added_for():
+    """Every compensator state is read by the surface: each column of F_c keeps at least 1e-3 of ‖FC‖ (the
+    balancing sets it to ‖FC‖). A state cut off from s is cut off from the loop the tuning scores, and its input
+    gain D can grow without bound there: an order-1 design of the F-16's (q, V, θ) channel once reached
+    |D| = 8e11 with F_c = 0, stable on paper, and its pitch attitude oscillated 14 deg in calm air."""
+    from flightsmc.flight.linearise import linearise
+    from flightsmc.flight.trim import trim
+    from flightsmc.methods import design
+
+    d = design(linearise(trim("f16", "mach=0.30,alt_ft=5000"), "longitudinal_att"), "compensator",
+               compensator_order=1)
+    F_c, FC = np.asarray(d.matrices["F_c"]), np.asarray(d.matrices["F"]) @ d.plant.C
+    assert np.all(np.linalg.norm(F_c, axis=0) >= 1e-3 * np.linalg.norm(FC, 2)), F_c
+    assert np.max(np.abs(np.asarray(d.matrices["D"]))) < 1e3, d.matrices["D"]

@@ -382,3 +382,60 @@ def test_a_given_boundary_layer_predicts_the_loop_that_flies():
     for group in ("outputs", "inputs", "input_rates"):
         for name, value in want[group].items():
             assert ft["predicted"]["rms"][group][name] == pytest.approx(value, rel=1e-9), (group, name)
+
+
+def _rms_by_scipy(problem, loop, g):
+    """(σ_y, σ_u, σ_u̇) of one loop at input effectiveness g, written out from the module's formulas with scipy's
+    discrete Lyapunov solver, one plant and one factor at a time (the reference for the batched measures)."""
+    import scipy.linalg as sla
+
+    Cl, Phi, Gam, v = problem.Cy_law, problem.Phi_f, problem.Gam_f * g, problem.noise_sd
+    nc = loop.H_x.shape[0]
+    Acl = np.block([[Phi + Gam @ loop.D_u @ Cl, Gam @ loop.C_u], [loop.H_y @ Cl, loop.H_x]])
+    Nv = np.vstack([Gam @ loop.D_u, loop.H_y]) * v
+    Q = sla.block_diag(problem.Q_f, np.zeros((nc, nc))) + Nv @ Nv.T
+    P = sla.solve_discrete_lyapunov(Acl, Q)
+    Y = np.hstack([problem.Cy_f, np.zeros((problem.Cy_f.shape[0], nc))])
+    U = np.hstack([loop.D_u @ Cl, loop.C_u])
+    dU = U @ (Acl - np.eye(len(Acl)))
+    Du_v = loop.D_u * v
+    sy = np.sqrt(np.diag(Y @ P @ Y.T))
+    su = np.sqrt(np.diag(U @ P @ U.T) + np.sum(Du_v**2, axis=1))
+    sdu = np.sqrt(np.diag(dU @ P @ dU.T) + np.diag(U @ Q @ U.T) + 2 * np.sum(Du_v**2, axis=1)
+                  - 2 * np.sum((U @ Nv) * Du_v, axis=1)) / problem.T
+    return sy, su, sdu
+
+
+@pytest.mark.jsbsim
+def test_the_batched_turbulence_measures_are_scipys_lyapunov_solution_loop_by_loop(thesis_designs):
+    """The tuning scores every loop and effectiveness factor in one batched pass (doubling, no factorisation); each
+    figure agrees with scipy's solve_discrete_lyapunov on that loop and factor alone to 1e-9 relative, with sensor
+    noise on, for the law of a real design and for that law with its gains scaled (the injection levels)."""
+    _, designs = thesis_designs
+    triple, d = designs["lateral"]
+    noise = {o: 1e-3 for o in triple.outputs}
+    problem = TuningProblem(triple, 60.0, FlightObjective(sensor_noise=noise, effectiveness=(1.0, 0.6)))
+    base = _loop(d)
+    loops = [base, DiscreteLoop(H_x=base.H_x, H_y=0.5 * base.H_y, C_u=base.C_u, D_u=0.8 * base.D_u, T=base.T)]
+    A_cl, Q = problem._closed_loops(loops, (1.0, 0.6))
+    sy, su, sdu, _ = problem._rms(loops, A_cl, Q, (1.0, 0.6))
+    for i, loop in enumerate(loops):
+        for j, g in enumerate((1.0, 0.6)):
+            ref = _rms_by_scipy(problem, loop, g)
+            for got, want in zip((sy[i, j], su[i, j], sdu[i, j]), ref, strict=True):
+                np.testing.assert_allclose(got, want, rtol=1e-9)
+
+
+def test_the_doubling_lyapunov_solution_satisfies_its_equation_and_refuses_an_unstable_stack():
+    from flightsmc.flight_tuning import discrete_lyapunov_stack
+
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((3, 6, 6))
+    A *= (np.array([0.5, 0.99, 0.9999]) / np.max(np.abs(np.linalg.eigvals(A)), axis=1))[:, None, None]
+    W = rng.standard_normal((3, 6, 6))
+    Q = W @ np.swapaxes(W, 1, 2)
+    P = discrete_lyapunov_stack(A, Q)
+    residual = P - A @ P @ np.swapaxes(A, 1, 2) - Q
+    assert np.max(np.abs(residual)) <= 1e-9 * np.max(np.abs(P))
+    A[1] *= 1.02  # spectral radius 1.0098: the series diverges
+    assert discrete_lyapunov_stack(A, Q) is None

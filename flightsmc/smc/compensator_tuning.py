@@ -213,6 +213,12 @@ def tune_compensator(problem: TuningProblem, cf: CanonicalForm, q: int, K_hat0: 
         try:
             K_hat, Kc2, D2_b = balanced(cf, C, K_hat, K2, Kc2, D2, F2)
             g = compensator_gains(A, B, C, cf, K_hat, K2, Kc2, D2_b, beta=beta, gamma=gamma, alpha=alpha, F2=F2)
+            # A compensator state the surface no longer reads (a column of F_c that balancing could not scale up
+            # to ‖FC‖) is cut off from the loop the cost scores, and its gain D from y can grow without bound
+            # there: the F-16's order-1 compensator reached D = 8e11, stable on paper, and oscillated in flight.
+            target = float(np.linalg.norm(g.F @ C, 2))
+            if np.any(np.linalg.norm(g.F_t[:, :g.H.shape[0]], axis=0) < 1e-3 * target) or not np.all(np.isfinite(g.D)):
+                return INFEASIBLE * 2.0
             comp = np.linalg.eigvals(g.H)
             viol += float(np.sum(compensator_region.violation(comp)))
             viol += max(0.0, K_g * reaching_k(g.F_t @ g.C_t, g.F @ C @ B) - 0.99)
