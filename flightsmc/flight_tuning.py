@@ -123,11 +123,8 @@ def disk_margin_fast(G: np.ndarray) -> tuple[float, float]:
     α = 1 / max_ω σ̄(S - I/2), S = (I + G)⁻¹ (unstructured: a lower bound of the simultaneous
     margin python-control's ``disk_margins`` computes with μ); returns (α, phase margin [deg] = 2 atan(α/2)).
     """
-    m = G.shape[1]
-    S = np.linalg.inv(np.eye(m)[None] + G)
-    sv = np.linalg.svd(S - 0.5 * np.eye(m)[None], compute_uv=False)[:, 0]
-    alpha = 1.0 / float(np.max(sv))
-    return alpha, math.degrees(2.0 * math.atan(alpha / 2.0))
+    alpha, pm = disk_margin_stack(G[None])
+    return float(alpha[0]), float(pm[0])
 
 
 @np.errstate(over="ignore", invalid="ignore")  # a diverging series is reported as None
@@ -151,13 +148,13 @@ def discrete_lyapunov_stack(A: np.ndarray, Q: np.ndarray, *, max_doublings: int 
     return None
 
 
-def disk_margin_stack(G: np.ndarray) -> np.ndarray:
-    """The phase margin [deg] of :func:`disk_margin_fast` for each of a stack of loops, G (L, k, m, m)."""
+def disk_margin_stack(G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(α, phase margin [deg]) of :func:`disk_margin_fast` for each of a stack of loops, G (L, k, m, m)."""
     m = G.shape[-1]
     S = np.linalg.inv(np.eye(m) + G)
     sv = np.linalg.svd(S - 0.5 * np.eye(m), compute_uv=False)[..., 0]
     alpha = 1.0 / np.max(sv, axis=1)
-    return np.degrees(2.0 * np.arctan(alpha / 2.0))
+    return alpha, np.degrees(2.0 * np.arctan(alpha / 2.0))
 
 
 @dataclass
@@ -263,10 +260,10 @@ class TuningProblem:
         return math.exp(-self.objective.decay_rate * self.T)
 
     def _closed_loops(self, loops: Sequence[DiscreteLoop], factors: Sequence[float]
-                      ) -> tuple[np.ndarray, np.ndarray]:
-        """(A_cl, Q_cl), each (L, k, N, N): the sampled loop of [x; x_g; x_c] of each of the L ``loops`` (one law's
-        controller size) with every input's effectiveness scaled by each of the k ``factors``, and the covariance
-        of its noise per step (turbulence and sensor noise)."""
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(A_cl, Q_cl, N_v): the sampled loop of [x; x_g; x_c] of each of the L ``loops`` (one law's controller
+        size) with every input's effectiveness scaled by each of the k ``factors``, the covariance of its noise per
+        step (turbulence and sensor noise), each (L, k, N, N), and the sensor noise's input matrix (L, k, N, p)."""
         g = np.asarray(factors, dtype=float)[None, :, None, None]
         Cl, nf, nc = self.Cy_law, self.Phi_f.shape[0], loops[0].H_x.shape[0]
         H_x = np.stack([lp.H_x for lp in loops])
@@ -283,46 +280,41 @@ class TuningProblem:
         push[:, :nf, nf:] = GC
         A_cl = base[:, None] + g * push[:, None]
         # Sensor noise v enters u through D_u and the next state through Γ D_u (scaled with Γ) and H_y.
-        Np, Nl = GD * self.noise_sd, H_y * self.noise_sd
-        T = lambda M: np.swapaxes(M, -1, -2)  # noqa: E731
-        Q = np.zeros((L, len(factors), N, N))
-        Q[:, :, :nf, :nf] = self.Q_f + g * g * (Np @ T(Np))[:, None]
-        Q[:, :, :nf, nf:] = g * (Np @ T(Nl))[:, None]
-        Q[:, :, nf:, :nf] = T(Q[:, :, :nf, nf:])
-        Q[:, :, nf:, nf:] = (Nl @ T(Nl))[:, None]
-        return A_cl, Q
+        Nv = np.concatenate([g[..., :1] * (GD * self.noise_sd)[:, None],
+                             np.broadcast_to((H_y * self.noise_sd)[:, None], (L, len(factors), nc, self.triple.p))],
+                            axis=2)
+        Q = Nv @ np.swapaxes(Nv, -1, -2)
+        Q[:, :, :nf, :nf] += self.Q_f
+        return A_cl, Q, Nv
 
     def _plant_rows(self, nc: int) -> np.ndarray:
         """Indices of [x; x_c] in [x; x_g; x_c]: the loop without the (stable, unforced by it) turbulence states."""
         n, nf = self.triple.n, self.Phi_f.shape[0]
         return np.r_[0:n, nf:nf + nc]
 
-    def _rms(self, loops: Sequence[DiscreteLoop], A_cl: np.ndarray, Q: np.ndarray, factors: Sequence[float]
+    def _rms(self, loops: Sequence[DiscreteLoop], A_cl: np.ndarray, Q: np.ndarray, Nv: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
-        """(σ_y, σ_u, σ_u̇, P), each with leading axes (L, k) over ``loops`` and ``factors``, of the stable loops
-        ``A_cl`` (:meth:`_closed_loops`); None when a Lyapunov series does not converge (a loop on the edge of
+        """(σ_y, σ_u, σ_u̇, P), each with leading axes (L, k) over ``loops`` and effectiveness factors, of the stable
+        loops of :meth:`_closed_loops`; None when a Lyapunov series does not converge (a loop on the edge of
         stability)."""
         L, k, N = A_cl.shape[0], A_cl.shape[1], A_cl.shape[2]
         P = discrete_lyapunov_stack(A_cl.reshape(L * k, N, N), Q.reshape(L * k, N, N))
         if P is None:
             return None
         P = P.reshape(L, k, N, N)
-        g = np.asarray(factors, dtype=float)[None, :, None, None]
         Cl = self.Cy_law
         D_u = np.stack([lp.D_u for lp in loops])
         U = np.concatenate([D_u @ Cl, np.stack([lp.C_u for lp in loops])], axis=2)[:, None]  # (L, 1, m, N)
+        U = np.broadcast_to(U, (L, k, *U.shape[2:]))
         Y = np.hstack([self.Cy_f, np.zeros((self.Cy_f.shape[0], N - Cl.shape[1]))])
         dU = U @ (A_cl - np.eye(N))
         Du_v = (D_u * self.noise_sd)[:, None]  # (L, 1, m, p)
-        H_y_v = np.stack([lp.H_y for lp in loops])[:, None] * self.noise_sd
-        Nv = np.concatenate([g * (self.Gam_f @ Du_v), np.broadcast_to(H_y_v, (L, k, *H_y_v.shape[2:]))], axis=2)
         cross = -np.sum((U @ Nv) * Du_v, axis=3)  # v_k is in x_{k+1} and, with a minus, in Δu_k
         dv2 = np.sum(Du_v**2, axis=3)
         quad = lambda M, X: np.einsum("...ij,...jl,...il->...i", M, X, M)  # noqa: E731
         sy = np.sqrt(np.maximum(np.einsum("ij,...jl,il->...i", Y, P, Y), 0.0))
-        su = np.sqrt(np.maximum(quad(np.broadcast_to(U, (L, k, *U.shape[2:])), P) + dv2, 0.0))
-        sdu = np.sqrt(np.maximum(quad(dU, P) + quad(np.broadcast_to(U, (L, k, *U.shape[2:])), Q)
-                                 + 2 * dv2 + 2 * cross, 0.0)) / self.T
+        su = np.sqrt(np.maximum(quad(U, P) + dv2, 0.0))
+        sdu = np.sqrt(np.maximum(quad(dU, P) + quad(U, Q) + 2 * dv2 + 2 * cross, 0.0)) / self.T
         return sy, su, sdu, P
 
     def turbulence_rms(self, loop: DiscreteLoop, effectiveness: float = 1.0
@@ -330,11 +322,9 @@ class TuningProblem:
         """(σ_y, σ_u, σ_u̇ of the commanded inputs, covariance of [x; x_g; x_c]) in the design turbulence
         and sensor noise (as :func:`~flightsmc.gusts.closed_loop_rms`: the noise v_k enters u_k through
         D_u and the next state through Γ D_u and H_y), or None if unstable."""
-        A_cl, Q = self._closed_loops([loop], (effectiveness,))
-        rows = self._plant_rows(loop.H_x.shape[0])
-        if np.max(np.abs(np.linalg.eigvals(A_cl[0, 0][np.ix_(rows, rows)]))) >= 1.0:
+        if self.spectral_radius(loop, effectiveness) >= 1.0:
             return None
-        r = self._rms([loop], A_cl, Q, (effectiveness,))
+        r = self._rms([loop], *self._closed_loops([loop], (effectiveness,)))
         return None if r is None else (r[0][0, 0], r[1][0, 0], r[2][0, 0], r[3][0, 0])
 
     def signal_rms(self, loop: DiscreteLoop, M_y: np.ndarray, M_c: np.ndarray) -> float:
@@ -381,14 +371,14 @@ class TuningProblem:
         factors = tuple(self.objective.effectiveness if factors is None else factors)
         # A degraded plant must stay stable; the decay is for the nominal.
         bound = np.array([self.required_radius() if g == 1.0 else 1.0 for g in factors])
-        A_cl, Q = self._closed_loops(loops, factors)
+        A_cl, Q, Nv = self._closed_loops(loops, factors)
         rows = self._plant_rows(loops[0].H_x.shape[0])
         rho = np.max(np.abs(np.linalg.eigvals(A_cl[:, :, rows[:, None], rows[None, :]])), axis=2)
         for rho_l in rho:  # the first loop that fails decides, as a search's penalty must be well defined
             if np.any(rho_l >= bound):
                 i = int(np.argmax(rho_l - bound))
                 return INFEASIBLE * (1.0 + float(rho_l[i] - bound[i]))
-        r = self._rms(loops, A_cl, Q, factors)
+        r = self._rms(loops, A_cl, Q, Nv)
         if r is None:
             return INFEASIBLE
         sy, su, sdu, _ = r
@@ -397,7 +387,7 @@ class TuningProblem:
                 + np.sum(np.maximum(rate - 1.0, 0.0) ** 2, axis=(1, 2)))
         J = (np.sum((sy / self.y_scale) ** 2, axis=(1, 2)) + np.sum(pos**2, axis=(1, 2))
              + np.sum(rate**2, axis=(1, 2)) + LIMIT_WEIGHT * over)
-        pm = disk_margin_stack(self._loop_frequency_responses(loops))
+        _, pm = disk_margin_stack(self._loop_frequency_responses(loops))
         target = self.objective.phase_margin_deg
         J = J + 0.05 * np.maximum(0.0, target - pm) ** 2 / target
         return float(np.max(J)) + 10.0 * max(0.0, controller_unstable)

@@ -417,8 +417,7 @@ def test_the_batched_turbulence_measures_are_scipys_lyapunov_solution_loop_by_lo
     problem = TuningProblem(triple, 60.0, FlightObjective(sensor_noise=noise, effectiveness=(1.0, 0.6)))
     base = _loop(d)
     loops = [base, DiscreteLoop(H_x=base.H_x, H_y=0.5 * base.H_y, C_u=base.C_u, D_u=0.8 * base.D_u, T=base.T)]
-    A_cl, Q = problem._closed_loops(loops, (1.0, 0.6))
-    sy, su, sdu, _ = problem._rms(loops, A_cl, Q, (1.0, 0.6))
+    sy, su, sdu, _ = problem._rms(loops, *problem._closed_loops(loops, (1.0, 0.6)))
     for i, loop in enumerate(loops):
         for j, g in enumerate((1.0, 0.6)):
             ref = _rms_by_scipy(problem, loop, g)
