@@ -58,7 +58,8 @@ def numbers_to_json(value: Any) -> Any:
 def numbers_from_json(value: Any, name: str) -> Any:
     """The inverse of :func:`numbers_to_json` (DesignError naming ``name`` on anything else)."""
     if isinstance(value, Mapping):
-        return {str(k): numbers_from_json(v, f"{name}.{k}") for k, v in value.items()}
+        return {str(k): numbers_from_json(v, f"{name}.{k}" if str(k).isidentifier() else f"{name}[{str(k)!r}]")
+                for k, v in value.items()}
     if isinstance(value, list):
         return [numbers_from_json(v, f"{name}[{i}]") for i, v in enumerate(value)]
     if isinstance(value, str) and value in NON_FINITE_JSON:

@@ -303,6 +303,12 @@ def default_reach_rate(sliding_poles: np.ndarray, opts: StaticOptions) -> float:
     return min(3.0 * fastest, opts.max_pole / 3.0)
 
 
+#: Schur departure from normality MS (§4.6.2, ‖strict upper triangle of the Schur form‖ / ‖A‖) up to which a
+#: sliding matrix counts as normal: an exactly normal placement carried through the canonical coordinates keeps MS
+#: at rounding level (1e-9 on the c172x's lateral channel).
+NORMAL_MS = 1e-6
+
+
 def _polish_K(cf: CanonicalForm, K0: np.ndarray, region: PoleRegion, *, gain_weight: float,
               max_evals: int = 1200) -> np.ndarray:
     """Refine K so that A11ˢ = A11 - A12 K C1 (zeros included) is as normal as possible.
@@ -310,11 +316,14 @@ def _polish_K(cf: CanonicalForm, K0: np.ndarray, region: PoleRegion, *, gain_wei
     Minimises log K(W) of A11ˢ + gain_weight ‖K‖_F² / max(‖K0‖_F, 1)² with the assignable poles
     eig(Ã11 - A122 K C̃1) kept inside ``region`` (Nelder–Mead restarts, ``max_evals`` cost
     evaluations in all, so that the result depends on the inputs only, never on machine load);
-    returns K0 if nothing better is found. The free block K2 of eq. 4.60, which the thesis sets
-    to zero, is part of the search: it moves no pole but changes the eigenvectors.
+    returns K0 if nothing better is found, and at once when A11ˢ is already normal (its Schur departure MS of §4.6.2
+    at most :data:`NORMAL_MS`: the optimum, where the gain term alone would walk the poles onto the region's
+    boundary and K(W) of a repeated pole is whatever basis the eigensolver returns, so that rounding decides).
+    The free block K2 of eq. 4.60, which the thesis sets to zero, is part of the search: it moves no pole but
+    changes the eigenvectors.
     """
     m, q = K0.shape
-    if K0.size == 0 or cf.n - cf.m == 1:
+    if K0.size == 0 or cf.n - cf.m == 1 or robustness_measures(cf.sliding_matrix(K0)).MS <= NORMAL_MS:
         return K0
     A11t, A122, C1t = cf.A11_tilde, cf.A122, cf.C1_tilde
     K0_norm2 = max(float(np.sum(K0**2)), 1.0)

@@ -50,8 +50,9 @@ def tune_static(problem: TuningProblem, cf: CanonicalForm, K0: np.ndarray, F2: n
                 evals: int = 1200, restarts: int = 0, others: Sequence[TuningProblem] = ()
                 ) -> tuple[np.ndarray, float, np.ndarray, dict]:
     """Refine the surface gain K, β and the per-channel rates γ from a first design (Powell's method on
-    the flight cost from the two best of a few starts, ``evals`` evaluations and half as many per restart:
-    deterministic). The law is scored on ``problem``'s plant and on each of ``others``, the costs added.
+    the flight cost from the best of a grid of starts, :func:`~flightsmc.flight_tuning.staged_search`,
+    ``evals`` evaluations and half as many per restart: deterministic). The law is scored on ``problem``'s
+    plant and on each of ``others``, the costs added.
 
     The assignable sliding poles eig(Ã11 - A122 K C̃1) (eq. 4.58) stay in ``region``, every
     closed-loop pole within ``max_pole`` and every reaching rate γ_i within max_pole/3 (the cap of
@@ -99,8 +100,7 @@ def tune_static(problem: TuningProblem, cf: CanonicalForm, K0: np.ndarray, F2: n
             return INFEASIBLE * (1.0 + speed / max_pole + float(np.max(gamma)) / max_pole)
         return sum(p.cost([loop], factors=factors) for p in (problem, *others))
 
-    # Starts: the first design's K with a grid of β and (common) rates; the search then runs from the two
-    # best, half the evaluations each.
+    # Starts: the first design's K with a grid of β and (common) rates; the search runs from the best.
     logit = lambda b: math.log(min(max(b, 1e-3), 1 - 1e-3) / (1 - min(max(b, 1e-3), 1 - 1e-3)))  # noqa: E731
     starts = [np.concatenate([K0.ravel(), [logit(b)], np.full(m, math.log(max(g, 1e-4)))])
               for b in (beta0, 0.5, 0.0) for g in (gamma0, 3.0, 1.0, 0.3, 0.1)]
