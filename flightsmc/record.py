@@ -280,7 +280,9 @@ def _scaled(record: RunRecord) -> _Scaled:
         for key in ("alpha_deg", "beta_deg"):
             if key in flight:
                 flight[key][slow] = np.nan
-    return _Scaled(outputs, ideal, error, units, flight, np.asarray(record.s, dtype=float).reshape(t.size, -1))
+    s = np.asarray(record.s, dtype=float)
+    s = s.reshape(t.size, -1) if s.size else np.zeros((t.size, s.shape[-1] if s.ndim == 2 else 0))
+    return _Scaled(outputs, ideal, error, units, flight, s)
 
 
 def _body_scale(position_ft: np.ndarray | None) -> float:
@@ -531,6 +533,8 @@ def aircraft_mesh(length_ft: float) -> tuple[np.ndarray, np.ndarray]:
 
 def _log_world(rec: rr.RecordingStream, record: RunRecord, t: np.ndarray, body_scale: float) -> None:
     pos = np.asarray(record.position_ft, dtype=float)
+    if not len(pos):  # a run that ended before its first step: nothing was flown
+        return
     rec.log("world", rr.ViewCoordinates.FRD, static=True)
     k = max(1, min(len(pos) - 1, 120))
     cuts = np.linspace(0, len(pos) - 1, k + 1).astype(int)
@@ -602,7 +606,7 @@ def _log_record(rec: rr.RecordingStream, record: RunRecord, layout: Layout) -> N
     rec.send_property("layout", rr.AnyValues(json=layout.to_json()))
     rec.log("run", rr.TextDocument(run_summary(record, metrics, layout.body_scale), media_type=rr.MediaType.MARKDOWN),
             static=True)
-    ends = t[[0, -1]]
+    ends = t[[0, -1]] if t.size else np.zeros(2)  # a run that ended before its first step has no samples
     for name, series in sc.outputs.items():
         unit = sc.units[name]
         if name in sc.ideal:

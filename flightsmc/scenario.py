@@ -12,9 +12,11 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import shutil
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -106,6 +108,24 @@ def prepare_output_dir(path: str | Path) -> Path:
     return path
 
 
+@contextmanager
+def output_folder(path: str | Path) -> Iterator[Path]:
+    """:func:`prepare_output_dir` for the body of the ``with``; when the body raises, the folders this created are
+    removed again if nothing was written into them (a folder that existed is left as it was, and so is one holding
+    a finished flight's files).
+    """
+    path = Path(path)
+    top = next((p for p in (path, *path.parents) if p.parent.exists() or p.parent == p), path)
+    created = None if top.exists() else top
+    out = prepare_output_dir(path)
+    try:
+        yield out
+    except BaseException:
+        if created is not None and created.is_dir() and not any(f.is_file() for f in created.rglob("*")):
+            shutil.rmtree(created, ignore_errors=True)
+        raise
+
+
 def design_for(triple: Any, *, method: str, options: Mapping[str, Any]) -> SMCDesign:
     """Design for a triple by method name (``auto`` picks the analysis's recommendation).
 
@@ -182,6 +202,27 @@ def stem_of(label: str) -> str:
     return label.replace("=", "").replace(",", "_").replace(".", "p")
 
 
+def check_distinct_points(points: Sequence[Any], option: str = "--point") -> None:
+    """Refuse flight points that name one condition twice (``mach=0.3,alt_ft=5000`` and ``mach=0.30,alt_ft=5000.0``):
+    each flight writes files named after its point, and a second flight would overwrite the first's.
+
+    Raises
+    ------
+    SimulationError
+        Naming both spellings and the condition; FlightPointError for a point that does not parse.
+    """
+    from .flight.flightpoint import parse_flight_point
+
+    seen: dict[str, Any] = {}
+    for p in points:
+        label = parse_flight_point(p).label
+        if label in seen:
+            raise SimulationError(f"{option}: {str(p)!r} and {str(seen[label])!r} are the same flight condition "
+                                  f"({label}) and would write the same files; fly each condition once (a campaign "
+                                  "flies repeats with seeds of their own)")
+        seen[label] = p
+
+
 def fly_points(design: SMCDesign, ac: Any, trims: Sequence[Any], base: FlightConfig, *, out: Path, name: str,
                seed: int = 0, controller: str = "python", say: Any = None) -> list[dict[str, Any]]:
     """Fly ``design`` from each trim point of ``trims`` with ``base`` (its turbulence seeded ``seed`` + i at
@@ -197,6 +238,7 @@ def fly_points(design: SMCDesign, ac: Any, trims: Sequence[Any], base: FlightCon
         On an unknown controller or a configuration the runner refuses.
     """
     say = say or (lambda *a: None)
+    check_distinct_points([tp.flight_point for tp in trims], "flight points")
     if controller == "python":
         flyer = fly
     elif controller == "jsbsim-xml":
@@ -225,7 +267,8 @@ def fly_points(design: SMCDesign, ac: Any, trims: Sequence[Any], base: FlightCon
                                        "rrd": str(rrd)}
         write_json(out / f"{stem}.metrics.json", metrics, "metrics file")
         rows.append(run_summary_row(run, rrd) | {"seed": run_seed})
-        say(f"[{name}] flew {tp.flight_point.label}: {run.end_reason} ({wall:.1f} s wall for {run.t[-1]:.0f} s)")
+        flown = float(run.t[-1]) if run.t.size else 0.0
+        say(f"[{name}] flew {tp.flight_point.label}: {run.end_reason} ({wall:.1f} s wall for {flown:.0f} s)")
     return rows
 
 
@@ -283,33 +326,36 @@ def run_scenario(spec: ScenarioSpec, *, out: Path, duration_s: float | None = No
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
     if controller not in ("python", "jsbsim-xml"):
         raise SimulationError(f"controller must be 'python' or 'jsbsim-xml', got {controller!r}")
-    out = prepare_output_dir(out)
     points = tuple(flight_points) if flight_points else spec.flight_points
+    check_distinct_points(points, "--points")
     duration = spec.duration_s if duration_s is None else float(duration_s)
     from .defaults import MAX_DURATION_S
 
     if not 0 < duration <= MAX_DURATION_S:
         raise SimulationError(f"--duration must be > 0 and <= {MAX_DURATION_S:g} s, got {duration}")
-    t0 = time.perf_counter()
-    ac, tp_design, triple, design = design_scenario(spec, method=method, say=say)
-    ac.check_fits(design.plant, spec.channel, SimulationError)
-    design.save(out / "design.json")
-    say(f"[{spec.name}] {design.method} design on channel {spec.channel!r} "
-        f"({', '.join(triple.inputs)} -> {', '.join(triple.outputs)}): {design.info.get('reason', '')}")
-    say(f"[{spec.name}] sliding poles: "
-        + format_complex(design.sliding_poles, 3)
-        + f"  ({time.perf_counter() - t0:.2f} s)")
-    trims = [tp_design if point == spec.design_point else trim(ac, point) for point in points]
-    base = FlightConfig(duration_s=duration, controller_hz=spec.controller_hz, commands=spec.commands,
-                        tracked=spec.tracked, turbulence=spec.turbulence, backlash_compensation=backlash_compensation)
-    rows = fly_points(design, ac, trims, base, out=out, name=spec.name, seed=seed, controller=controller, say=say)
-    summary = {"scenario": spec.name, "aircraft": ac.name, "channel": spec.channel,
-               "design_point": spec.design_point, "method": design.method, "seed": seed,
-               "unmet_requirements": unmet(design.robustness), "runs": rows}
-    write_json(out / "summary.json", summary, "summary file")
-    if not quiet:
-        print_table(summary)
-    return summary
+    with output_folder(out) as out:
+        t0 = time.perf_counter()
+        ac, tp_design, triple, design = design_scenario(spec, method=method, say=say)
+        ac.check_fits(design.plant, spec.channel, SimulationError)
+        design.save(out / "design.json")
+        say(f"[{spec.name}] {design.method} design on channel {spec.channel!r} "
+            f"({', '.join(triple.inputs)} -> {', '.join(triple.outputs)}): {design.info.get('reason', '')}")
+        say(f"[{spec.name}] sliding poles: "
+            + format_complex(design.sliding_poles, 3)
+            + f"  ({time.perf_counter() - t0:.2f} s)")
+        trims = [tp_design if point == spec.design_point else trim(ac, point) for point in points]
+        base = FlightConfig(duration_s=duration, controller_hz=spec.controller_hz, commands=spec.commands,
+                            tracked=spec.tracked, turbulence=spec.turbulence,
+                            backlash_compensation=backlash_compensation)
+        rows = fly_points(design, ac, trims, base, out=out, name=spec.name, seed=seed, controller=controller,
+                          say=say)
+        summary = {"scenario": spec.name, "aircraft": ac.name, "channel": spec.channel,
+                   "design_point": spec.design_point, "method": design.method, "seed": seed,
+                   "unmet_requirements": unmet(design.robustness), "runs": rows}
+        write_json(out / "summary.json", summary, "summary file")
+        if not quiet:
+            print_table(summary)
+        return summary
 
 
 #: Options a scenario tunes its design with that a method never takes from it, because the method has an option of
@@ -338,6 +384,11 @@ def options_for(method: str, options: Mapping[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in options.items() if k in accepted}
 
 
+def _figure(value: float | None, spec: str) -> str:
+    """``value`` formatted, or "-" for a figure a run that flew no step does not have."""
+    return "-" if value is None else format(value, spec)
+
+
 def print_table(summary: Mapping[str, Any]) -> None:
     """The per-run summary table: ``in BL`` is the share of the run, after ‖s‖ first reached δ, spent in
     the boundary layer ‖s‖ <= δ; per input, the shares of controller steps at a position / rate limit
@@ -351,10 +402,10 @@ def print_table(summary: Mapping[str, Any]) -> None:
     for r in runs:
         frac = r["boundary_layer_fraction"]
         line = f"{r['flight_point']:<26}{r['stable']!s:>7}{'never' if frac is None else f'{frac:.0%}':>7}"
-        line += "".join(f"{r['tracking_rms'][o]:>12.4g}" for o in outs)
-        line += "".join(f"{r['inputs'][i]['position_limited_fraction']:>14.2f}/"
-                        f"{r['inputs'][i]['rate_limited_fraction']:<4.2f}" for i in ins)
-        line += f"{r['saturation_fraction']:>6.2f}{r['chattering']:>9.3f}  {r['end_reason']}"
+        line += "".join(f"{_figure(r['tracking_rms'][o], '.4g'):>12}" for o in outs)
+        line += "".join(f"{_figure(r['inputs'][i]['position_limited_fraction'], '.2f'):>14}/"
+                        f"{_figure(r['inputs'][i]['rate_limited_fraction'], '.2f'):<4}" for i in ins)
+        line += f"{_figure(r['saturation_fraction'], '.2f'):>6}{_figure(r['chattering'], '.3f'):>9}  {r['end_reason']}"
         print(line)
     if summary.get("unmet_requirements"):
         print("the design is below its requirements: " + "; ".join(summary["unmet_requirements"]))
@@ -447,22 +498,23 @@ def fly_design_file(path: str | Path, *, points: Sequence[str] | None, out: Path
     wanted = list(points) if points else [op.get("flight_point")]
     if not all(wanted):
         raise SimulationError(f"{path}: give --point (the triple names no flight point)")
+    check_distinct_points(wanted)
     controller_frames(config.controller_hz, ac.dt_s, SimulationError, option="--controller-hz")  # before any output
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
-    out = prepare_output_dir(out)
-    name = Path(path).stem
-    say(f"[fly] {design.method} design of {ac.name} channel {op['channel']!r} (designed at "
-        f"{op.get('flight_point')}) at {len(wanted)} point(s), {config.duration_s:g} s each, controller "
-        f"{controller} at {config.controller_hz:g} Hz")
-    trims = [trim(ac, p) for p in wanted]
-    rows = fly_points(design, ac, trims, config, out=out, name=name, seed=seed, controller=controller, say=say)
-    summary = {"design": str(path), "aircraft": ac.name, "channel": op["channel"],
-               "design_point": op.get("flight_point"), "method": design.method, "seed": seed,
-               "controller": controller, "unmet_requirements": unmet(design.robustness), "runs": rows}
-    write_json(out / "summary.json", summary, "summary file")
-    if not quiet:
-        print_table(summary)
-    return summary
+    with output_folder(out) as out:
+        name = Path(path).stem
+        say(f"[fly] {design.method} design of {ac.name} channel {op['channel']!r} (designed at "
+            f"{op.get('flight_point')}) at {len(wanted)} point(s), {config.duration_s:g} s each, controller "
+            f"{controller} at {config.controller_hz:g} Hz")
+        trims = [trim(ac, p) for p in wanted]
+        rows = fly_points(design, ac, trims, config, out=out, name=name, seed=seed, controller=controller, say=say)
+        summary = {"design": str(path), "aircraft": ac.name, "channel": op["channel"],
+                   "design_point": op.get("flight_point"), "method": design.method, "seed": seed,
+                   "controller": controller, "unmet_requirements": unmet(design.robustness), "runs": rows}
+        write_json(out / "summary.json", summary, "summary file")
+        if not quiet:
+            print_table(summary)
+        return summary
 
 
 def run_scenario_main(name: str, argv: Sequence[str]) -> int:

@@ -11,7 +11,9 @@ import glob
 import os
 import select
 import shutil
+import socket
 import subprocess
+import sys
 import tempfile
 from collections.abc import Sequence
 from pathlib import Path
@@ -35,9 +37,31 @@ def display_available() -> bool:
 
 
 def viewer_command(paths: Sequence[str | Path], *, blueprint: str | Path | None = None,
-                   exe: str = "rerun") -> list[str]:
-    """The ``rerun`` command line that opens ``paths`` (and a ``.rbl`` blueprint) bound to 127.0.0.1."""
-    return [exe, "--bind", BIND, *map(str, paths), *([str(blueprint)] if blueprint else [])]
+                   exe: str = "rerun", port: int | None = None) -> list[str]:
+    """The ``rerun`` command line that opens ``paths`` (and a ``.rbl`` blueprint) bound to 127.0.0.1, on ``port``
+    when given (Rerun's own default, 9876, hands the files to whatever already listens there)."""
+    return [exe, "--bind", BIND, *(["--port", str(port)] if port is not None else []), *map(str, paths),
+            *([str(blueprint)] if blueprint else [])]
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on now, for a viewer of its own."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((BIND, 0))
+        return int(s.getsockname()[1])
+
+
+#: Runs the viewer command (argv[2:]) and removes the folder argv[1] when the viewer exits.
+_RUN_THEN_REMOVE = "import shutil, subprocess, sys; subprocess.call(sys.argv[2:]); shutil.rmtree(sys.argv[1], True)"
+
+
+def _start(cmd: list[str], *, remove_after: Path | None = None) -> None:
+    """Start the viewer ``cmd`` in a session of its own; ``remove_after`` (a temporary folder it reads) is removed
+    when the viewer exits."""
+    if remove_after is None:
+        subprocess.Popen(cmd, start_new_session=True)
+    else:
+        subprocess.Popen([sys.executable, "-c", _RUN_THEN_REMOVE, str(remove_after), *cmd], start_new_session=True)
 
 
 def spawn_viewer(path: str | Path) -> bool:
@@ -57,8 +81,9 @@ def spawn_viewer(path: str | Path) -> bool:
     if exe is None:
         print(f"--spawn: the `rerun` viewer is not on PATH; install rerun-sdk, then run `rerun --bind {BIND} {path}`")
         return False
-    subprocess.Popen(viewer_command([path], exe=exe), start_new_session=True)
-    print(f"--spawn: opened {path} in the Rerun viewer (server bound to {BIND})")
+    port = free_port()
+    _start(viewer_command([path], exe=exe, port=port))
+    print(f"--spawn: opened {path} in a Rerun viewer of its own (server on {BIND}:{port})")
     return True
 
 
@@ -69,11 +94,16 @@ def read_layout(path: str | Path):
 
     from .record import Layout
 
-    for chunk in RrdReader(str(path)).stream():
-        if chunk.entity_path == "/__properties/layout":
-            column = chunk.to_record_batch().column("json").to_pylist()
-            if column and column[0]:
-                return Layout.from_json(column[0][0])
+    try:
+        for chunk in RrdReader(str(path)).stream():
+            if chunk.entity_path == "/__properties/layout":
+                column = chunk.to_record_batch().column("json").to_pylist()
+                if column and column[0]:
+                    return Layout.from_json(column[0][0])
+    except (OSError, ValueError, RuntimeError) as exc:
+        raise ViewerError(f"{path}: not a readable Rerun recording ({type(exc).__name__}: "
+                          f"{str(exc).splitlines()[0] if str(exc) else 'no detail'}); write it again, or remove it "
+                          "from the folder") from None
     return None
 
 
@@ -127,10 +157,18 @@ def view_recordings(directory: str | Path) -> bool:
         print(f"flightsmc view: the `rerun` viewer is not on PATH; install rerun-sdk, then run "
               f"`rerun --bind {BIND} {pattern}`")
         return False
-    blueprint = layout_blueprint_file(paths, Path(tempfile.mkdtemp(prefix="flightsmc-view-")) / "layout.rbl")
-    subprocess.Popen(viewer_command(paths, blueprint=blueprint, exe=exe), start_new_session=True)
-    print(f"flightsmc view: opened {len(paths)} recording(s) of {directory} in the Rerun viewer (server bound to "
-          f"{BIND}), one layout for all; switch runs in the left panel (its toggle is top right), each run's "
+    for path in paths:  # a corrupt file is one line, before anything is started
+        read_layout(path)
+    folder = Path(tempfile.mkdtemp(prefix="flightsmc-view-"))
+    try:
+        blueprint = layout_blueprint_file(paths, folder / "layout.rbl")
+        port = free_port()
+        _start(viewer_command(paths, blueprint=blueprint, exe=exe, port=port), remove_after=folder)
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
+    print(f"flightsmc view: opened {len(paths)} recording(s) of {directory} in a Rerun viewer of its own (server on "
+          f"{BIND}:{port}), one layout for all; switch runs in the left panel (its toggle is top right), each run's "
           "name is in its `run` view")
     return True
 

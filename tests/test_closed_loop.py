@@ -193,6 +193,29 @@ def test_a_destabilising_law_ends_the_run_with_a_reason(f16_design):
     assert run.events[-1][1] == "ERROR"
 
 
+def test_a_rolled_over_longitudinal_flight_is_departed_and_its_peaks_hold_the_last_frame(f16_design):
+    """A longitudinal law leaves the lateral axis to the aircraft: started rolling at 1 rad/s, the F-16 banks to 14°
+    with α and n_z in range (measured). With a 10° bank limit the run ends where it passes it, as departed (not
+    stable), and the bank peak is the frame that ended it, beyond the limit (every recorded step lies inside)."""
+    tp, design = f16_design
+    run = fly(design, tp, FlightConfig(duration_s=20.0, initial_offset={"p": 1.0}, bank_limit_deg=10.0))
+    assert not run.stable and run.end_reason.startswith("departed: bank"), run.end_reason
+    assert 10.0 < run.metrics["flight_peaks"]["phi_deg"] < 10.5
+    assert run.events[-1][1] == "ERROR" and "departed" in run.events[-1][2]
+
+
+def test_departure_reasons_name_the_limit_crossed():
+    from flightsmc.flight.closed_loop import departure_reason
+
+    cfg = FlightConfig(bank_limit_deg=60.0, pitch_limits_deg=(-30.0, 45.0))
+    inside = {"nan": False, "alpha": 5.0, "nz": 1.0, "agl": 5000.0, "phi": np.radians(59.0), "theta": np.radians(44.0)}
+    assert departure_reason(cfg, **inside) is None
+    assert departure_reason(cfg, **inside | {"phi": np.radians(-61.0)}) == "departed: bank -61.0 deg beyond +-60"
+    assert departure_reason(cfg, **inside | {"theta": np.radians(-31.0)}).startswith("departed: pitch -31.0 deg")
+    assert departure_reason(cfg, **inside | {"alpha": 41.0}).startswith("diverged: alpha 41.0")
+    assert departure_reason(cfg, **inside | {"nan": True}) == "diverged: NaN in the outputs"
+
+
 def test_bad_input_is_refused_before_flying(f16_design, tmp_path):
     tp, design = f16_design
     from flightsmc.flight.aircraft import load_aircraft
@@ -239,3 +262,23 @@ def test_command_values_match_value_at_every_time():
     t = np.arange(0, 12.0, 0.01)
     for c in (Command("q", "step", 0.1, start_s=1.0), Command("q", "doublet", -0.2, start_s=2.0, width_s=3.0)):
         np.testing.assert_array_equal(c.values(t), [c.value(tk) for tk in t])
+
+
+@pytest.mark.slow
+def test_the_f16_spiral_at_mach_0p8_is_a_departure_the_cli_reports(tmp_path, capsys):
+    """A longitudinal design at M0.80/30000 ft (the CLI's defaults) flown in light turbulence: the unstable spiral
+    mode rolls the F-16 past 90° of bank with α and n_z in range. The row says departed, not stable, its bank peak
+    beyond the limit; ``fly`` prints the reason and, with ``--fail-on-departure``, exits 1."""
+    from flightsmc.cli import main
+
+    t, d, out = tmp_path / "t.json", tmp_path / "d.json", tmp_path / "out"
+    assert main(["linearize", "f16", "--point", "mach=0.80,alt_ft=30000", "--channel", "longitudinal_att",
+                 "-o", str(t)]) == 0
+    assert main(["design", str(t), "-o", str(d)]) == 0
+    capsys.readouterr()
+    status = main(["fly", str(d), "--turbulence", "light", "--duration", "60", "--out", str(out),
+                   "--fail-on-departure"])
+    row, = json.loads((out / "summary.json").read_text())["runs"]
+    assert status == 1 and not row["stable"] and row["end_reason"].startswith("departed: bank"), row["end_reason"]
+    assert row["flight_peaks"]["phi_deg"] > 90.0 and row["flight_peaks"]["alpha_deg"] < 20.0
+    assert f"{row['flight_point']}: departed: bank" in capsys.readouterr().out

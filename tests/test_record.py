@@ -3,6 +3,10 @@ events, layouts, the atomic write; and the viewer entry points (flightsmc.viewer
 
 import math
 import re
+import shutil
+import socket
+import subprocess
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -291,15 +295,32 @@ def test_a_law_without_a_sliding_variable_gets_no_sliding_panels(tmp_path):
     assert texts == ["start"]
 
 
-def test_viewer_is_bound_to_localhost(monkeypatch, tmp_path, capsys):
+def test_viewer_is_bound_to_localhost_on_a_port_of_its_own(monkeypatch, tmp_path, capsys):
+    """Bound to 127.0.0.1 and started on a free port: Rerun's default port would hand the recording to whatever
+    already listens on 9876."""
     assert viewer_command(["a.rrd"], blueprint="b.rbl", exe="rerun") == ["rerun", "--bind", BIND, "a.rrd", "b.rbl"]
     assert BIND == "127.0.0.1"
     started = []
     monkeypatch.setenv("DISPLAY", ":0")
     monkeypatch.setattr("flightsmc.viewer.shutil.which", lambda name: f"/usr/bin/{name}")
     monkeypatch.setattr("flightsmc.viewer.subprocess.Popen", lambda cmd, **kw: started.append(cmd))
-    assert spawn_viewer(tmp_path / "run.rrd")
-    assert started[0][:3] == ["/usr/bin/rerun", "--bind", "127.0.0.1"]
+    with socket.socket() as held:  # someone else on a port: the viewer's is another, free one
+        held.bind(("127.0.0.1", 0))
+        held.listen()
+        assert spawn_viewer(tmp_path / "run.rrd")
+        cmd = started[0]
+        assert cmd[:3] == ["/usr/bin/rerun", "--bind", "127.0.0.1"] and cmd[3] == "--port"
+        port = int(cmd[4])
+        assert port != held.getsockname()[1]
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", port))  # it was free
+    assert f"127.0.0.1:{port}" in capsys.readouterr().out
+
+
+def _viewer_argv(cmd):
+    """The viewer's own command line inside the wrapper that removes its temporary folder afterwards."""
+    i = cmd.index("--bind") - 1
+    return cmd[i:], Path(cmd[i - 1])
 
 
 def test_view_opens_every_recording_with_one_blueprint(monkeypatch, tmp_path, written):
@@ -311,13 +332,39 @@ def test_view_opens_every_recording_with_one_blueprint(monkeypatch, tmp_path, wr
     monkeypatch.setattr("flightsmc.viewer.shutil.which", lambda name: f"/usr/bin/{name}")
     monkeypatch.setattr("flightsmc.viewer.subprocess.Popen", lambda cmd, **kw: started.append(cmd))
     assert view_recordings(tmp_path)
-    cmd = started[0]
-    assert cmd[1:3] == ["--bind", "127.0.0.1"]
-    assert cmd[3:5] == [str(tmp_path / "a.rrd"), str(tmp_path / "b.rrd")]
-    assert cmd[5].endswith(".rbl") and (len(cmd) == 6)
-    from pathlib import Path
+    cmd, folder = _viewer_argv(started[0])
+    assert cmd[1:3] == ["--bind", "127.0.0.1"] and cmd[3] == "--port" and int(cmd[4]) > 0
+    assert cmd[5:7] == [str(tmp_path / "a.rrd"), str(tmp_path / "b.rrd")]
+    assert cmd[7].endswith(".rbl") and len(cmd) == 8
+    assert Path(cmd[7]).parent == folder and Path(cmd[7]).stat().st_size > 0
+    shutil.rmtree(folder)
 
-    assert Path(cmd[5]).stat().st_size > 0
+
+def test_view_removes_its_temporary_folder_when_the_viewer_exits(monkeypatch, tmp_path, written):
+    """Run for real with a viewer that exits at once (``true``): its blueprint folder is gone afterwards."""
+    path, _ = written
+    (tmp_path / "a.rrd").write_bytes(path.read_bytes())
+    started = []
+    real_popen = subprocess.Popen
+    monkeypatch.setenv("DISPLAY", ":0")
+    true = shutil.which("true")
+    monkeypatch.setattr("flightsmc.viewer.shutil.which", lambda name: true)
+    monkeypatch.setattr("flightsmc.viewer.subprocess.Popen",
+                        lambda cmd, **kw: started.append(real_popen(cmd, **kw)) or started[-1])
+    assert view_recordings(tmp_path)
+    assert started[0].wait(timeout=30) == 0
+    _, folder = _viewer_argv(started[0].args)
+    assert folder.name.startswith("flightsmc-view-") and not folder.exists()
+
+
+def test_a_corrupt_recording_is_one_line(tmp_path, capsys, monkeypatch):
+    (tmp_path / "run.rrd").write_bytes(b"not a recording at all")
+    monkeypatch.setenv("DISPLAY", ":0")
+    monkeypatch.setattr("flightsmc.viewer.shutil.which", lambda name: f"/usr/bin/{name}")
+    monkeypatch.setattr("flightsmc.viewer.subprocess.Popen", lambda cmd, **kw: pytest.fail("started a viewer"))
+    assert main(["view", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err and "not a readable Rerun recording" in err, err
 
 
 def test_view_without_a_display_prints_one_line_and_exits_0(monkeypatch, tmp_path, written, capsys):

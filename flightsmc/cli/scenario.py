@@ -38,11 +38,14 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     summary = fly_design_file(args.design, points=args.point, out=out, config=config, seed=args.seed,
                               controller=args.controller)
     print(f"wrote {out}/summary.json and one .rrd per point (view: rerun {summary['runs'][0]['rrd']})")
+    ended = [r for r in summary["runs"] if not r["stable"]]
+    for r in ended:
+        print(f"{r['flight_point']}: {r['end_reason']}")
     if args.spawn:
         from ..viewer import spawn_viewer
 
         spawn_viewer(summary["runs"][0]["rrd"])
-    return 0
+    return 1 if ended and args.fail_on_departure else 0
 
 
 def _cmd_scenario_list(args: argparse.Namespace) -> int:
@@ -75,9 +78,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("fly", help="fly a design file in JSBSim at flight points of its aircraft",
                        description="Fly DESIGN.json on the nonlinear JSBSim model of the aircraft and channel it was "
                                    "linearised from; writes summary.json and per point a .rrd and a metrics JSON. "
-                                   "Exits 0 when the runs were flown (a diverged run is a row), 2 on bad input.")
+                                   "Exits 0 when the runs were flown (a departed or diverged run is a row and a "
+                                   "line), 1 with --fail-on-departure when a run did not complete, 2 on bad input.")
     p.add_argument("design", help="flightsmc.design/1 JSON file")
     p.add_argument("--point", action="append", help="flight point (repeatable; default: the design point)")
+    p.add_argument("--fail-on-departure", action="store_true",
+                   help="exit 1 when a run departed (bank, pitch) or diverged (alpha, load factor, ground, NaN)")
     p.add_argument("--duration", type=float, default=60.0, help="seconds flown per point (default 60)")
     p.add_argument("--controller-hz", dest="controller_hz", type=float, default=60.0,
                    help="controller rate [Hz] (default 60)")

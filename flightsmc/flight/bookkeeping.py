@@ -141,6 +141,9 @@ class RunBook:
         self.delta, self.every = float(getattr(law, "delta", gains.get("delta", 0.0))), every
         self.events: list[tuple[float, str, str]] = [(0.0, "INFO", f"start at {label}")]
         self.end_reason = "completed"
+        #: The :data:`RECORDED_FLIGHT_DATA` of the frame that ended a departed or diverged run (not a recorded step,
+        #: but part of its peaks).
+        self.ending_frame: list[float] | None = None
         self.steps_flown = 0
         self.reached = False
         self._u0, self._lo, self._hi = self.u0.tolist(), self.lo.tolist(), self.hi.tolist()
@@ -216,9 +219,12 @@ class RunBook:
                                  sat_fraction=limits.saturation_fraction(), limits=lims)
         activity = {n: v["chattering_per_s"] for n, v in metrics["control"].items()}
         metrics["inputs"] = {n: v | {"activity": activity[n]} for n, v in limits.fractions().items()}
+        if self.ending_frame is not None:
+            fl = np.vstack([fl, np.asarray(self.ending_frame, float).reshape(1, -1)])
+        peak = {key: fl[:, i] for i, key in enumerate(RECORDED_FLIGHT_DATA)}
         metrics["flight_peaks"] = {
-            "phi_deg": _peak(np.degrees(data["phi"])), "theta_deg": _peak(np.degrees(data["theta"])),
-            "alpha_deg": _peak(data["alpha_deg"]), "nz_g": _peak(data["nz_g"])}
+            "phi_deg": _peak(np.degrees(peak["phi"])), "theta_deg": _peak(np.degrees(peak["theta"])),
+            "alpha_deg": _peak(peak["alpha_deg"]), "nz_g": _peak(peak["nz_g"])}
         metrics["tracked"] = list(self.tracked)
         metrics["controller_hz"] = 1.0 / self.T
         return FlightRun(t=t, y=y, y_ideal=y_m, u=u, u_demand=demand, s=S, flight=flight, position_ft=pos,

@@ -43,7 +43,7 @@ from .trim import TrimPoint
 __all__ = ["Command", "Turbulence", "Gust", "FlightConfig", "FlightRun", "FlightSetup", "fly", "prepare_flight",
            "apply_flight_settings", "ideal_trajectory", "euler_to_quaternion", "ComplementaryAirspeed",
            "default_ideal_model", "tracked_outputs", "TURBULENCE_PRESETS", "FLIGHT_PROPERTIES",
-           "RECORDED_FLIGHT_DATA", "RunBook", "flown_plant", "check_signal_maps", "divergence_reason",
+           "RECORDED_FLIGHT_DATA", "RunBook", "flown_plant", "check_signal_maps", "departure_reason",
            "switch_gust_on"]
 
 
@@ -187,15 +187,24 @@ def backlash_inverses(triple: Any, ac: Aircraft, cfg: FlightConfig, u0: np.ndarr
             for j, n in enumerate(triple.inputs) if ac.inputs[n].backlash > 0]
 
 
-def divergence_reason(cfg: FlightConfig, *, nan: bool, alpha: float, nz: float, agl: float) -> str:
-    """Why a run ends early: NaN outputs, α or load factor out of range, or ground contact."""
+def departure_reason(cfg: FlightConfig, *, nan: bool, alpha: float, nz: float, agl: float, phi: float,
+                     theta: float) -> str | None:
+    """Why a run ends at this frame, or None while it is inside its envelope: NaN outputs, α or load factor out
+    of range, ground contact ("diverged: ..."), bank or pitch attitude beyond ``cfg``'s limits ("departed: ...";
+    ``phi``, ``theta`` in rad)."""
     if nan:
         return "diverged: NaN in the outputs"
     if not cfg.alpha_limits_deg[0] <= alpha <= cfg.alpha_limits_deg[1]:
         return f"diverged: alpha {alpha:.1f} deg outside {cfg.alpha_limits_deg}"
     if not cfg.nz_limits[0] <= nz <= cfg.nz_limits[1]:
         return f"diverged: load factor {nz:.2f} g outside {cfg.nz_limits}"
-    return f"diverged: ground contact (h_agl {agl:.0f} ft)"
+    if agl < cfg.min_agl_ft:
+        return f"diverged: ground contact (h_agl {agl:.0f} ft)"
+    if abs(math.degrees(phi)) > cfg.bank_limit_deg:
+        return f"departed: bank {math.degrees(phi):.1f} deg beyond +-{cfg.bank_limit_deg:g}"
+    if not cfg.pitch_limits_deg[0] <= math.degrees(theta) <= cfg.pitch_limits_deg[1]:
+        return f"departed: pitch {math.degrees(theta):.1f} deg outside {cfg.pitch_limits_deg}"
+    return None
 
 
 def switch_gust_on(session: Session, gust: Gust, t: float) -> tuple[float, str, str]:
@@ -290,10 +299,11 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
     node = s.node
     output_getters = [node(ac.outputs[n].property).get_double_value for n in triple.outputs]
     input_setters = [[node(p).set_double_value for p in ac.inputs[n].properties] for n in triple.inputs]
-    get_alpha, get_nz, get_agl = (node(FLIGHT_PROPERTIES[k]).get_double_value for k in ("alpha_deg", "nz_g", "agl_ft"))
+    get_alpha, get_nz, get_agl, get_phi, get_theta = (node(FLIGHT_PROPERTIES[k]).get_double_value
+                                                      for k in ("alpha_deg", "nz_g", "agl_ft", "phi", "theta"))
     recorded_getters = [node(FLIGHT_PROPERTIES[k]).get_double_value for k in RECORDED_FLIGHT_DATA]
     ned_velocity_getters = [node(FLIGHT_PROPERTIES[k]).get_double_value for k in ("vn", "ve", "vd")] if filters else []
-    i_alpha, i_nz = RECORDED_FLIGHT_DATA.index("alpha_deg"), RECORDED_FLIGHT_DATA.index("nz_g")
+    i_alpha, i_nz, i_phi, i_theta = (RECORDED_FLIGHT_DATA.index(k) for k in ("alpha_deg", "nz_g", "phi", "theta"))
     run_fdm = s.fdm.run
 
     every = max(1, cfg.sample_every)
@@ -310,6 +320,7 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
     previous_command = list(u0_list)
     alpha_lo, alpha_hi = cfg.alpha_limits_deg
     nz_lo, nz_hi = cfg.nz_limits
+    bank_max, (pitch_lo, pitch_hi) = math.radians(cfg.bank_limit_deg), map(math.radians, cfg.pitch_limits_deg)
     gust_at = math.inf if cfg.gust is None else cfg.gust.start_s
     for k in range(n_steps + 1):
         t = k * T
@@ -317,15 +328,18 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
         if noisy:
             y_dev = list(map(add, y_dev, noise[k]))
         sampled = k % every == 0
-        if sampled:  # the recorded flight data include α and n_z: read them once
+        if sampled:  # the recorded flight data include α, n_z, φ and θ: read them once
             flight_now = [g() for g in recorded_getters]
-            alpha, nz, agl = flight_now[i_alpha], flight_now[i_nz], get_agl()
+            alpha, nz, phi, theta = flight_now[i_alpha], flight_now[i_nz], flight_now[i_phi], flight_now[i_theta]
         else:
-            alpha, nz, agl = get_alpha(), get_nz(), get_agl()
+            alpha, nz, phi, theta = get_alpha(), get_nz(), get_phi(), get_theta()
+        agl = get_agl()
         total = sum(y_dev)
         nan = total != total  # NaN (or inf - inf) in any output
-        if nan or not alpha_lo <= alpha <= alpha_hi or not nz_lo <= nz <= nz_hi or agl < cfg.min_agl_ft:
-            book.end_reason = divergence_reason(cfg, nan=nan, alpha=alpha, nz=nz, agl=agl)
+        if (nan or not alpha_lo <= alpha <= alpha_hi or not nz_lo <= nz <= nz_hi or agl < cfg.min_agl_ft
+                or not -bank_max <= phi <= bank_max or not pitch_lo <= theta <= pitch_hi):
+            book.end_reason = departure_reason(cfg, nan=nan, alpha=alpha, nz=nz, agl=agl, phi=phi, theta=theta)
+            book.ending_frame = [g() for g in recorded_getters]
             break
         book.steps_flown = k + 1
         # Model following of the output error (eq. 7.4): u = L_x x_m + L_r r - u_e(e_y).

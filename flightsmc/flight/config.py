@@ -179,6 +179,11 @@ class FlightConfig:
     gust : Gust, optional
     alpha_limits_deg, nz_limits : (lo, hi)
         Range outside which the run ends as diverged.
+    bank_limit_deg : float
+        Bank |φ| [deg] beyond which the run ends as departed: a longitudinal law flies with the lateral axis
+        uncontrolled, and an aircraft can roll over with its α and n_z inside their limits.
+    pitch_limits_deg : (lo, hi)
+        Pitch attitude θ [deg] outside which the run ends as departed.
     min_agl_ft : float
         Ground contact below this height.
     sample_every : int
@@ -229,6 +234,8 @@ class FlightConfig:
     gust: Gust | None = None
     alpha_limits_deg: tuple[float, float] = (-20.0, 40.0)
     nz_limits: tuple[float, float] = (-4.0, 9.5)
+    bank_limit_deg: float = 90.0
+    pitch_limits_deg: tuple[float, float] = (-60.0, 60.0)
     min_agl_ft: float = 20.0
     sample_every: int = 1
     properties: Mapping[str, float] = field(default_factory=dict)

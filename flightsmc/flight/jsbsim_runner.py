@@ -29,7 +29,7 @@ from .bookkeeping import FLIGHT_PROPERTIES, RECORDED_FLIGHT_DATA, FlightRun, Run
 from .closed_loop import (
     apply_flight_settings,
     check_signal_maps,
-    divergence_reason,
+    departure_reason,
     prepare_flight,
     switch_gust_on,
 )
@@ -174,7 +174,8 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
     before = list(dict.fromkeys(out_props + recorded + [FLIGHT_PROPERTIES["agl_ft"]]))
     i_out = [before.index(p) for p in out_props]
     i_rec = [before.index(FLIGHT_PROPERTIES[k]) for k in RECORDED_FLIGHT_DATA]
-    i_alpha, i_nz, i_agl = (before.index(FLIGHT_PROPERTIES[k]) for k in ("alpha_deg", "nz_g", "agl_ft"))
+    i_alpha, i_nz, i_agl, i_phi, i_theta = (before.index(FLIGHT_PROPERTIES[k])
+                                            for k in ("alpha_deg", "nz_g", "agl_ft", "phi", "theta"))
     m = triple.m
     after = system.props["s"] + system.props["ue"] + system.props["cmd"]
     if reference == "xml":  # the base the system computed (for the demand and saturation record)
@@ -190,8 +191,6 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
     sample, period, frames_only = _compile([[s.node(p).get_double_value for p in before],
                                             [s.node(p).get_double_value for p in after]],
                                            [s.node(p).set_double_value for p in written], s.fdm.run, frames)
-    alpha_lo, alpha_hi = cfg.alpha_limits_deg
-    nz_lo, nz_hi = cfg.nz_limits
     gust_at = math.inf if cfg.gust is None else cfg.gust.start_s
     every = max(1, cfg.sample_every)
     book = RunBook(setup, triple, trim_point.flight_point.label, law=design.law(), gains=design.gains, every=every)
@@ -215,10 +214,12 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
                 law_rows.append(period(last_written or [], 1))
             continue
         measured = sample()
-        alpha, nz, agl = measured[i_alpha], measured[i_nz], measured[i_agl]
         nan = any(measured[i] != measured[i] for i in i_out)
-        if nan or not alpha_lo <= alpha <= alpha_hi or not nz_lo <= nz <= nz_hi or agl < cfg.min_agl_ft:
-            book.end_reason = divergence_reason(cfg, nan=nan, alpha=alpha, nz=nz, agl=agl)
+        reason = departure_reason(cfg, nan=nan, alpha=measured[i_alpha], nz=measured[i_nz], agl=measured[i_agl],
+                                  phi=measured[i_phi], theta=measured[i_theta])
+        if reason is not None:
+            book.end_reason = reason
+            book.ending_frame = [measured[i] for i in i_rec]
             break
         if k * T >= gust_at:
             gust_at = math.inf
