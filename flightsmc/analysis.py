@@ -17,6 +17,7 @@ from .canonical import CanonicalForm, canonical_form, rank_tol
 from .defaults import ZERO_TOL
 from .errors import StructureError
 from .formatting import format_complex
+from .safe_io import expect
 from .triple import DesignTriple
 
 __all__ = ["Analysis", "analyze", "invariant_zeros", "is_controllable", "is_observable",
@@ -169,6 +170,7 @@ def analyze(triple: DesignTriple, *, rtol: float = 1e-9) -> Analysis:
     -------
     Analysis
     """
+    expect(triple, DesignTriple, "triple", StructureError, hint="load one with load_triple or flightsmc.linearize")
     A, B, C, D = triple.A, triple.B, triple.C, triple.D
     n, m, p = triple.n, triple.m, triple.p
     controllable = is_controllable(A, B, rtol=rtol)

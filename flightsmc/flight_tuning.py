@@ -115,6 +115,10 @@ class FlightObjective:
         for name, sd in (self.sensor_noise or {}).items():
             if not (isinstance(sd, (int, float)) and math.isfinite(sd) and sd >= 0):
                 raise DesignError(f"sensor_noise of {name!r} must be a finite RMS >= 0, got {sd!r}")
+        for name, rms in (self.output_scale or {}).items():
+            if not (isinstance(rms, (int, float)) and math.isfinite(rms) and rms > 0):
+                raise DesignError(f"output_scale of {name!r} must be a finite acceptable RMS > 0, got {rms!r} "
+                                  "(an output that may wander freely is left out)")
 
 
 def disk_margin_fast(G: np.ndarray) -> tuple[float, float]:
@@ -186,6 +190,10 @@ class TuningProblem:
         self.headroom = np.array([max(min(u0[n] - limits[n][0], limits[n][1] - u0[n]), 1e-6) for n in t.inputs])
         self.rate = np.array([float(rates[n]) for n in t.inputs])
         scale = dict(self.objective.output_scale or {})
+        unknown_scale = sorted(set(scale) - set(t.outputs))
+        if unknown_scale:
+            raise DesignError(f"output_scale: {unknown_scale} are not outputs of the triple; its outputs are "
+                              f"{list(t.outputs)}")
         plant_outputs = set(op.get("outputs", t.outputs))  # others (integrals) are scored only when given
         self.y_scale = np.array([float(scale[n]) if n in scale else
                                  0.25 * unit_scale(t.units.get(n, "")) if n in plant_outputs else math.inf

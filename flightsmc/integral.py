@@ -66,11 +66,20 @@ def integral_name(output: str) -> str:
 
 
 def parse_outputs(value: str | Sequence[str] | None) -> tuple[str, ...]:
-    """``"theta,V"`` or ``("theta", "V")`` as a tuple of names (empty for ``None`` or ``""``)."""
-    if value is None:
+    """``"theta,V"`` or ``("theta", "V")`` as a tuple of names (empty for ``None`` or ``""``).
+
+    Raises
+    ------
+    DesignError
+        On an empty name among others (``","`` or ``"theta,,V"``): a slip, not a request for none.
+    """
+    if value is None or (isinstance(value, str) and not value.strip()):
         return ()
     parts = value.split(",") if isinstance(value, str) else list(value)
-    return tuple(str(p).strip() for p in parts if str(p).strip())
+    names = tuple(str(p).strip() for p in parts)
+    if not all(names):
+        raise DesignError(f"integral: an empty output name in {value!r}; name outputs as theta,V")
+    return names
 
 
 def check_integral_outputs(triple: DesignTriple, outputs: Sequence[str]) -> tuple[str, ...]:

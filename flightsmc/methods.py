@@ -22,6 +22,7 @@ from .errors import DesignError
 from .integral import parse_outputs, with_integral_action
 from .margins import margins_of, requirement_table
 from .robust import PoleRegion
+from .safe_io import expect
 from .sampled import DEFAULT_CONTROLLER_HZ, check_design, design_loop, requirement_for
 from .smc import compensator, model_following, observer, static
 from .smcdesign import SMCDesign, register_law
@@ -154,6 +155,10 @@ def method(name: str) -> Method:
         raise DesignError(f"method must be one of auto, {', '.join(METHODS)}; got {name!r}") from None
 
 
+#: Largest state dimension a design accepts (the thesis's and the catalogue's models have at most 15 states).
+MAX_DESIGN_STATES = 60
+
+
 def design(triple: DesignTriple, method_name: str = "auto", *, region: str | PoleRegion | None = None,
            compensator_order: int | None = None, integral: str | Sequence[str] | None = None,
            **options: Any) -> SMCDesign:
@@ -172,6 +177,11 @@ def design(triple: DesignTriple, method_name: str = "auto", *, region: str | Pol
         From the chosen design; an option the method does not take; ``auto`` on a triple no
         method can handle; integral action on a method that does not take it or on bad outputs.
     """
+    expect(triple, DesignTriple, "triple", DesignError, hint="load one with load_triple or flightsmc.linearize")
+    if triple.n > MAX_DESIGN_STATES:
+        raise DesignError(f"the triple has {triple.n} states; the designs are for models of at most "
+                          f"{MAX_DESIGN_STATES} (their searches grow as n^3 to n^6): reduce the model first "
+                          "(residualise fast modes, or balanced truncation)")
     name = method_name
     if name == "auto":
         an = analyze(triple)

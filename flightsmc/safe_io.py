@@ -46,6 +46,7 @@ import numpy as np
 from .errors import FlightSmcError, OutputError
 
 __all__ = [
+    "expect",
     "MAX_JSON_BYTES",
     "MAX_JSON_DEPTH",
     "plain_name",
@@ -400,9 +401,9 @@ def read_json(path: str | Path, what: str, error: type[FlightSmcError], *, max_b
     ------
     error
         On a missing or unreadable file (naming ``what``, e.g. "the design file"), one too large,
-        not UTF-8, not JSON or nested too deeply.
+        not UTF-8, not JSON or nested too deeply; on a ``path`` that is not a path.
     """
-    path = Path(path)
+    path = Path(expect(path, (str, os.PathLike), what, error, hint="the path of a JSON file"))
     try:
         size = path.stat().st_size
         if size > max_bytes:
@@ -439,6 +440,25 @@ def number(value: Any, name: str, error: type[FlightSmcError], *, lo: float = -m
     if not ok:
         raise error(f"{name} must be a finite number {_range_text(lo, hi, lo_open, hi_open)}, got {value!r}")
     return x
+
+
+def expect(value: Any, kind: type | tuple[type, ...], name: str, error: type[FlightSmcError], *,
+           hint: str = "") -> Any:
+    """``value`` when it is a ``kind``; otherwise ``error`` naming the argument, what it expected and what came.
+
+    For the library's entry points, so ``design("t.json")`` says ``triple: expected a DesignTriple, got the str
+    't.json' (load it with load_triple)`` rather than ``'str' object has no attribute 'A'``.
+    """
+    if isinstance(value, kind) and not (isinstance(value, bool) and bool not in _kinds(kind)):
+        return value
+    wanted = " or ".join("None" if k is type(None) else k.__name__ for k in _kinds(kind))
+    shown = repr(value) if len(repr(value)) <= 60 else repr(value)[:57] + "..."
+    came = "None" if value is None else f"the {type(value).__name__} {shown}"
+    raise error(f"{name}: expected {wanted}, got {came}" + (f" ({hint})" if hint else ""))
+
+
+def _kinds(kind: type | tuple[type, ...]) -> tuple[type, ...]:
+    return kind if isinstance(kind, tuple) else (kind,)
 
 
 def integer(value: Any, name: str, error: type[FlightSmcError], *, lo: int | None = None,
@@ -479,13 +499,32 @@ def check_keys(data: Mapping[str, Any], allowed: Iterable[str], where: str, erro
         raise error(f"{where}: unknown key {key!r}{hint} (known keys: {', '.join(allowed)})")
 
 
+_FLOAT_TEXT = re.compile(r"[+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?|[+-]?(inf|infinity|nan)", re.IGNORECASE)
+_INT_TEXT = re.compile(r"[+-]?\d+")
+
+
+def strict_float(text: str) -> float:
+    """``float(text)`` for a plain decimal number only: Python's own ``float`` also reads ``1_0`` as 10.
+
+    Raises
+    ------
+    ValueError
+        On anything else (underscores, blanks inside, an empty string).
+    """
+    if not isinstance(text, str) or not _FLOAT_TEXT.fullmatch(text.strip()):
+        raise ValueError(f"not a number: {text!r}")
+    return float(text)
+
+
 def cli_number(*, lo: float = -math.inf, hi: float = math.inf, lo_open: bool = False, hi_open: bool = False,
                integer_only: bool = False) -> Any:
     """An ``argparse`` ``type=`` that accepts a finite number in range (an int with ``integer_only``)."""
 
     def parse(text: str) -> float | int:
         try:
-            value: float | int = int(text) if integer_only else float(text)
+            if integer_only and not _INT_TEXT.fullmatch(text.strip()):
+                raise ValueError(text)
+            value: float | int = int(text) if integer_only else strict_float(text)
         except ValueError:
             kind = "an integer" if integer_only else "a number"
             raise argparse.ArgumentTypeError(f"expected {kind} {_range_text(lo, hi, lo_open, hi_open)}, "

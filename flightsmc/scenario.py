@@ -22,11 +22,12 @@ from pathlib import Path
 from typing import Any
 
 from .errors import DesignError, FlightSmcError, SimulationError
-from .flight.closed_loop import Command, FlightConfig, FlightRun, Turbulence, fly
+from .flight.closed_loop import Command, FlightConfig, FlightRun, Turbulence, check_flown_rate, fly
+from .flight.config import MAX_SEED
 from .formatting import format_complex
 from .margins import unmet
 from .record import write_recording
-from .safe_io import controller_frames, write_json
+from .safe_io import cli_number, controller_frames, plain_name, strict_float, write_json
 from .smcdesign import SMCDesign
 
 __all__ = ["ScenarioSpec", "prepare_output_dir", "design_for", "design_scenario", "run_scenario", "scenario_main",
@@ -419,7 +420,7 @@ def scenario_main(spec: ScenarioSpec, doc: str, argv: Sequence[str] | None = Non
                                      formatter_class=argparse.RawDescriptionHelpFormatter, epilog=doc)
     parser.add_argument("--duration", type=float, default=spec.duration_s, help="seconds flown per run")
     parser.add_argument("--out", type=Path, default=Path("out") / spec.name, help="output directory")
-    parser.add_argument("--seed", type=int, default=0,
+    parser.add_argument("--seed", type=cli_number(lo=0, hi=MAX_SEED, integer_only=True), default=0,
                         help="turbulence seed of the first run (+1 per run; JSBSim takes 0 as 1)")
     parser.add_argument("--points", help="flight points to fly, ';'-separated (default: the scenario's)")
     parser.add_argument("--spawn", action="store_true", help="open the first recording in the Rerun viewer")
@@ -464,12 +465,14 @@ def parse_assignments(text: str | None, option: str) -> dict[str, float]:
             continue
         name, eq, value = part.partition("=")
         try:
-            number = float(value)
+            number = strict_float(value)
         except ValueError:
             number = math.nan
         if not (eq and name.strip() and math.isfinite(number)):
             raise SimulationError(f"{option}: expected NAME=NUMBER[,NAME=NUMBER ...] with finite numbers, "
                                   f"got {part.strip()!r}")
+        if name.strip() in out:
+            raise SimulationError(f"{option}: {name.strip()!r} is given twice; give each name once")
         out[name.strip()] = number
     return out
 
@@ -493,13 +496,15 @@ def fly_design_file(path: str | Path, *, points: Sequence[str] | None, out: Path
     if not op.get("aircraft") or not op.get("channel"):
         raise SimulationError(f"{path}: the design's triple has no operating_point.aircraft/channel: it was not "
                               "linearised from a catalogue aircraft (flightsmc linearize), so there is nothing to fly")
+    plain_name(op["aircraft"], f"{path}: operating_point.aircraft", SimulationError)  # a name, never a path
     ac = load_aircraft(op["aircraft"])
     ac.check_fits(design.plant, op["channel"], SimulationError)
     wanted = list(points) if points else [op.get("flight_point")]
     if not all(wanted):
         raise SimulationError(f"{path}: give --point (the triple names no flight point)")
     check_distinct_points(wanted)
-    controller_frames(config.controller_hz, ac.dt_s, SimulationError, option="--controller-hz")  # before any output
+    frames = controller_frames(config.controller_hz, ac.dt_s, SimulationError, option="--controller-hz")
+    check_flown_rate(design, 1.0 / (frames * ac.dt_s), mismatch_ok=config.plant_mismatch)  # before any output
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
     with output_folder(out) as out:
         name = Path(path).stem

@@ -299,6 +299,27 @@ def test_recordings_through_an_fsspec_url(tmp_path):
     assert rows[1]["rrd"] == f"{remote.as_uri()}/run-00001.rrd" and not (tmp_path / "out" / "rrd").exists()
 
 
+@pytest.mark.parametrize("url, message", [("memory://rec", "each process's own"),
+                                          ("bogus://rec", "cannot write there"),
+                                          ("file:///proc/flightsmc-cannot-write-here", "cannot write there")])
+def test_an_rrd_url_that_cannot_hold_the_recordings_is_refused_before_any_run(tmp_path, url, message):
+    """``memory://`` lost every recording with exit 0; an unknown scheme or an unwritable place flew the whole
+    campaign and then marked every row failed. Now one error before anything is flown or written."""
+    c = cp.load_campaign(_campaign_file(tmp_path, runs=2))
+    with pytest.raises(CampaignError, match=message):
+        cp.run_campaign(c, tmp_path / "out", workers=1, record=True, rrd_url=url, quiet=True)
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_relative_rrd_url_is_a_folder_under_the_output(tmp_path):
+    from flightsmc.campaign.runner import recordings_url
+
+    assert recordings_url("rec", "/data/out") == "file:///data/out/rec"  # written with out, not probed
+    elsewhere = tmp_path / "elsewhere"
+    assert recordings_url(str(elsewhere), "/data/out") == elsewhere.as_uri()  # probed: written and removed
+    assert elsewhere.is_dir() and not list(elsewhere.iterdir())
+
+
 # -- the exported law in campaigns -------------------------------------------------------------
 
 def test_campaign_flies_the_exported_law_with_the_python_runners_rows(tmp_path):

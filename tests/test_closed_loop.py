@@ -188,7 +188,7 @@ def test_a_destabilising_law_ends_the_run_with_a_reason(f16_design):
     """The law's sign flipped: the run must end with a divergence reason, not an exception."""
     tp, design = f16_design
     bad = replace(design, matrices=dict(design.matrices) | {"G_l": -10.0 * design.matrices["G_l"]})
-    run = fly(bad, tp, FlightConfig(duration_s=60.0, initial_offset={"q": 0.05}))
+    run = fly(bad, tp, FlightConfig(duration_s=60.0, controller_hz=60.0, initial_offset={"q": 0.05}))
     assert not run.stable and run.end_reason.startswith("diverged")
     assert run.events[-1][1] == "ERROR"
 

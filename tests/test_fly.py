@@ -27,7 +27,7 @@ def test_command_parse_step_and_doublet():
 @pytest.mark.parametrize("text, match", [
     ("q", "expected OUT=step"), ("q=ramp:1", "kind must be 'step' or 'doublet'"),
     ("q=step:abc", "must be numbers"), ("q=step:1@2/3", "only a doublet has a /WIDTH"),
-    ("q=step:inf", "finite"), ("q=doublet:1@2/0", "width_s > 0")])
+    ("q=step:inf", "finite"), ("q=doublet:1@2/0", "width_s must be a finite number > 0")])
 def test_command_parse_refuses_with_one_line(text, match):
     with pytest.raises(SimulationError, match=match):
         Command.parse(text)

@@ -157,19 +157,26 @@ def test_parse_errors(text, match):
 
 
 @pytest.mark.parametrize(
-    "region, match",
+    "fields, match",
     [
-        (PoleRegion(re_max=-1.0, re_min=-0.5), r"re_min=-0.5 >= re_max=-1"),
-        (PoleRegion(re_max=0.2), r"open left half plane"),
-        (PoleRegion(re_max=0.0), r"open left half plane"),
-        (PoleRegion(re_max=-1.0, abs_max=-3.0), r"abs_max=-3 <= 0"),
-        (PoleRegion(re_max=-2.0, abs_max=1.5), r"no point of the disc"),
-        (PoleRegion(re_max=-1.0, zeta_min=1.0), r"zeta_min=1 is outside \[0, 1\)"),
-        (PoleRegion(re_max=-1.0, zeta_min=-0.1), r"outside \[0, 1\)"),
-        (PoleRegion(abs_max=3.0), r"re_max is required"),
+        (dict(re_max=-1.0, re_min=-0.5), r"re_min=-0.5 >= re_max=-1"),
+        (dict(re_max=0.2), r"open left half plane"),
+        (dict(re_max=0.0), r"open left half plane"),
+        (dict(re_max=-1.0, abs_max=-3.0), r"abs_max=-3 <= 0"),
+        (dict(re_max=-2.0, abs_max=1.5), r"no point of the disc"),
+        (dict(re_max=-1.0, zeta_min=1.0), r"zeta_min=1 is outside \[0, 1\)"),
+        (dict(re_max=-1.0, zeta_min=-0.1), r"outside \[0, 1\)"),
+        (dict(abs_max=3.0), r"re_max is required"),
     ],
 )
-def test_empty_regions_raise(region, match):
+def test_empty_regions_raise(fields, match):
+    """An empty region is refused when it is made (the dataclass validates itself), by :meth:`PoleRegion.validate`
+    and by the placement given one that was mutated past its check."""
+    with pytest.raises(RegionError, match=match):
+        PoleRegion(**fields)
+    region = object.__new__(PoleRegion)
+    for key in PoleRegion.KEYS:
+        object.__setattr__(region, key, fields.get(key))
     with pytest.raises(RegionError, match=match):
         region.validate()
     with pytest.raises(RegionError, match=match):

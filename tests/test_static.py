@@ -161,10 +161,10 @@ def test_nan_and_wrong_shapes():
         DesignTriple([[0, 1], [0, 1]], [[1, 0, 0]], [[1, 0]])
 
 
-@pytest.mark.parametrize("region", [PoleRegion(re_max=-2.0, re_min=-1.0), PoleRegion(re_max=-5.0, abs_max=1.0)])
-def test_empty_region_is_refused(region):
+@pytest.mark.parametrize("fields", [{"re_max": -2.0, "re_min": -1.0}, {"re_max": -5.0, "abs_max": 1.0}])
+def test_empty_region_is_refused(fields):
     with pytest.raises(RegionError) as info:
-        design_static(thesis_triple("thesis-4.9.2"), StaticOptions(region=region))
+        design_static(thesis_triple("thesis-4.9.2"), StaticOptions(region=PoleRegion(**fields)))
     assert isinstance(info.value, FlightSmcError)
 
 

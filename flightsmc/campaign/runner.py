@@ -200,6 +200,44 @@ class CampaignResult:
         return read_results(self.out / RESULTS)
 
 
+def recordings_url(url: str, out: str | Path) -> str:
+    """The URL the workers write the recordings under, checked by writing and removing a probe file there.
+
+    A URL without a scheme is a folder, relative to ``out`` unless absolute (``file://`` + its absolute path; a
+    folder under ``out`` is written as ``out`` is and not probed); ``memory://`` is refused (each worker's memory
+    is its own: every recording would be lost).
+
+    Raises
+    ------
+    CampaignError
+        Naming the URL and what failed, before any run is flown.
+    """
+    import uuid
+
+    import fsspec
+
+    if not isinstance(url, str) or not url.strip():
+        raise CampaignError(f"--rrd-url: expected a URL or a folder, got {url!r}")
+    if "://" not in url:
+        if not Path(url).is_absolute():  # a folder under out: written as out is (checked with it), nothing probed
+            return (Path(out) / url).resolve().as_uri()
+        url = Path(url).resolve().as_uri()
+    if url.startswith("memory://"):
+        raise CampaignError(f"--rrd-url {url}: the memory file system is each process's own, so every recording "
+                            "would be lost; give a folder, file:// or an object store (s3://...)")
+    probe = f"{url.rstrip('/')}/.flightsmc-probe-{uuid.uuid4().hex[:12]}"
+    try:
+        with fsspec.open(probe, "wb", auto_mkdir=True) as fh:
+            fh.write(b"probe")
+        fs, path = fsspec.core.url_to_fs(probe)
+        fs.rm(path)
+    except Exception as exc:  # noqa: BLE001 - any failure of the file system is the same refusal
+        detail = str(exc).splitlines()[0] if str(exc) else "no detail"
+        raise CampaignError(f"--rrd-url {url}: cannot write there ({type(exc).__name__}: {detail}); give a "
+                            "writable folder or URL") from None
+    return url
+
+
 def run_campaign(campaign: Campaign, out: str | Path, *, workers: int | None = None, scheduler: str | None = None,
                  runs: int | None = None, record: bool | None = None, retry_failed: bool = True,
                  progress: bool = True, allowed_failures: int = 1, quiet: bool = False,
@@ -246,6 +284,8 @@ def run_campaign(campaign: Campaign, out: str | Path, *, workers: int | None = N
     if total > campaign.runs:  # extending a campaign (``runs`` is not part of its definition)
         campaign = replace(campaign, runs=total)
     rec = campaign.record if record is None else record
+    if rrd_url is not None:
+        rrd_url = recordings_url(rrd_url, out)
     client = _connect(scheduler, connect_timeout_s) if scheduler else None  # before any file is written
     created = not out.exists()
     try:

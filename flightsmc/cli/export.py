@@ -28,7 +28,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
         staged.reserve(args.output, "-o", parents=True)  # checked before any work; written last
         system = system_xml(design, ac, args.channel, controller_hz=args.controller_hz,
                             ideal_model=None if args.no_ideal_model else "lqr", tracked=tracked,
-                            prefix=args.prefix, sampling=args.sampling)
+                            prefix=args.prefix, sampling=args.sampling,
+                            rate_mismatch_ok=args.plant_mismatch == "ok")
         root = None
         if args.install_root:
             try:
@@ -52,8 +53,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--aircraft", required=True, help="catalogue name or TOML path")
     p.add_argument("--channel", required=True)
     p.add_argument("-o", "--output", type=Path, required=True, help="system XML to write")
-    p.add_argument("--controller-hz", type=cli_number(lo=0, lo_open=True), default=100.0,
-                   help="controller rate (default 100)")
+    p.add_argument("--controller-hz", type=cli_number(lo=0, lo_open=True), default=None,
+                   help="controller rate (default: the rate the design was verified at)")
+    p.add_argument("--plant-mismatch", dest="plant_mismatch", choices=["ok"], default=None,
+                   help="export at a --controller-hz where the design's sampled loop fails its requirement")
     p.add_argument("--tracked", help="outputs the pilot commands, ','-separated (default: the first m)")
     p.add_argument("--no-ideal-model", action="store_true", help="regulation only (no reference inputs)")
     p.add_argument("--prefix", help="property prefix (default flightsmc/<channel>)")

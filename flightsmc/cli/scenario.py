@@ -8,6 +8,8 @@ from pathlib import Path
 
 from ..errors import SimulationError
 from ..flight.closed_loop import TURBULENCE_PRESETS, FlightConfig
+from ..flight.config import MAX_SEED
+from ..safe_io import cli_number
 from ..scenario import fly_design_file, parse_assignments, run_scenario_main
 
 __all__ = ["register"]
@@ -21,19 +23,28 @@ def _cmd_fly(args: argparse.Namespace) -> int:
 
     for what, value, hi in (("--duration", args.duration, MAX_DURATION_S),
                             ("--controller-hz", args.controller_hz, math.inf)):
-        if not (math.isfinite(value) and 0 < value <= hi):
+        if value is not None and not (math.isfinite(value) and 0 < value <= hi):
             raise SimulationError(f"{what}: expected a finite number > 0 and <= {hi:g}, got {value}")
     for what, value in (("--cg-shift-in", args.cg_shift_in), ("--mass-delta-lbs", args.mass_delta_lbs)):
         if not math.isfinite(value):
             raise SimulationError(f"{what}: expected a finite number, got {value}")
+    late = [c.output for c in commands if c.start_s >= args.duration]
+    if late:  # a scenario shortened with --duration may drop its late commands; one typed here is meant to fly
+        raise SimulationError(f"--command on {late} starts at or after the end of the {args.duration:g} s flight; "
+                              "start it earlier or fly longer (--duration)")
     lags = parse_assignments(args.actuator_lag, "--actuator-lag")
     if any(v < 0 for v in lags.values()):
         raise SimulationError(f"--actuator-lag: time constants must be >= 0 s, got {lags}")
+    if args.controller_hz is None:  # the rate the design was verified at
+        from ..smcdesign import load_design
+
+        args.controller_hz = float((load_design(args.design).info.get("sampled") or {}).get("hz", 60.0))
     config = FlightConfig(duration_s=args.duration, controller_hz=args.controller_hz, commands=commands,
                           turbulence=Turbulence.preset(args.turbulence, seed=args.seed),
                           actuator_gain=parse_assignments(args.actuator_gain, "--actuator-gain"),
                           actuator_tau_s=lags, cg_shift_in=args.cg_shift_in, mass_delta_lbs=args.mass_delta_lbs,
-                          backlash_compensation=args.backlash_compensation)
+                          backlash_compensation=args.backlash_compensation,
+                          plant_mismatch=args.plant_mismatch == "ok")
     out = args.out or Path("out") / f"fly-{Path(args.design).stem}"
     summary = fly_design_file(args.design, points=args.point, out=out, config=config, seed=args.seed,
                               controller=args.controller)
@@ -85,15 +96,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fail-on-departure", action="store_true",
                    help="exit 1 when a run departed (bank, pitch) or diverged (alpha, load factor, ground, NaN)")
     p.add_argument("--duration", type=float, default=60.0, help="seconds flown per point (default 60)")
-    p.add_argument("--controller-hz", dest="controller_hz", type=float, default=60.0,
-                   help="controller rate [Hz] (default 60)")
+    p.add_argument("--controller-hz", dest="controller_hz", type=float, default=None,
+                   help="controller rate [Hz] (default: the rate the design was verified at; another is flown "
+                        "only where the design's sampled loop meets its requirement)")
+    p.add_argument("--plant-mismatch", dest="plant_mismatch", choices=["ok"], default=None,
+                   help="fly at a --controller-hz where the design's sampled loop fails its requirement "
+                        "(a robustness study)")
     p.add_argument("--controller", choices=["python", "jsbsim-xml"], default="python",
                    help="where the law runs: Python, or exported as a JSBSim system")
     p.add_argument("--command", dest="demands", action="append", metavar="OUT=KIND:AMP[@START[/WIDTH]]",
                    help="pilot demand, e.g. q=doublet:0.05@2/3 or V=step:10@15 (repeatable)")
     p.add_argument("--turbulence", choices=["none", *TURBULENCE_PRESETS], default="none",
                    help="Dryden turbulence: light (severity 3, 15 ft/s), moderate (4, 30 ft/s), severe (6, 45 ft/s)")
-    p.add_argument("--seed", type=int, default=0,
+    p.add_argument("--seed", type=cli_number(lo=0, hi=MAX_SEED, integer_only=True), default=0,
                    help="turbulence seed of the first point (+1 per point; JSBSim takes 0 as 1)")
     p.add_argument("--actuator-gain", dest="actuator_gain", metavar="IN=G[,IN=G]",
                    help="effectiveness, unknown to the controller: the applied deviation from trim times G")

@@ -80,6 +80,7 @@ parser that enforces it, so that the two cannot drift apart.
 
 from __future__ import annotations
 
+import os
 import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -88,7 +89,7 @@ from typing import Any
 
 from ..catalogue import aircraft_dir
 from ..errors import AircraftError, FlightPointError, FlightSmcError
-from ..safe_io import plain_name
+from ..safe_io import expect, plain_name
 from ..tables import TomlTable
 from .flightpoint import FlightPoint, parse_flight_point, parse_grid
 
@@ -647,6 +648,8 @@ def load_aircraft(source: str | Path | Aircraft) -> Aircraft:
     """
     if isinstance(source, Aircraft):
         return source
+    expect(source, (str, os.PathLike), "aircraft", AircraftError,
+           hint=f"a catalogue name such as 'f16' or a .toml path; the catalogue has {catalogue()}")
     path = Path(source)
     if path.suffix != ".toml" and not path.exists():
         plain_name(str(source), "an aircraft given by name (not a .toml path)", AircraftError)

@@ -27,7 +27,8 @@ import numpy as np
 
 from ..errors import DesignError, SimulationError
 from ..ideal_model import IdealModel, lqr_ideal_model
-from ..safe_io import controller_frames
+from ..safe_io import controller_frames, expect
+from ..sampled import check_design
 from ..smc.laws import Controller
 from ..smcdesign import SMCDesign
 from .aircraft import Aircraft, load_aircraft
@@ -141,6 +142,32 @@ def _check_commands_tracked(model: IdealModel, cfg: FlightConfig) -> None:
                               "add them to `tracked`")
 
 
+def check_flight_arguments(design: Any, trim_point: Any, config: Any) -> None:
+    """Refuse arguments of a flight that are not a design, a trim point and a configuration (or None), naming
+    the argument."""
+    expect(design, SMCDesign, "design", SimulationError, hint="make one with flightsmc.design or load_design")
+    expect(trim_point, TrimPoint, "trim_point", SimulationError, hint="trim one with flightsmc.trim")
+    expect(config, (FlightConfig, type(None)), "config", SimulationError)
+
+
+def check_flown_rate(design: SMCDesign, hz: float, *, mismatch_ok: bool = False) -> None:
+    """Refuse to fly ``design`` at ``hz`` [Hz] (the frame-rounded rate) when that is not the rate it was
+    verified at (``info["sampled"]["hz"]``) and its sampled loop does not meet its requirement there
+    (:func:`~flightsmc.sampled.check_design`): a law verified at 1 kHz may be unstable held over a 60 Hz period.
+    ``mismatch_ok`` (``FlightConfig.plant_mismatch``) flies it anyway, for a study."""
+    verified_hz = (design.info.get("sampled") or {}).get("hz")
+    if verified_hz is None or mismatch_ok or math.isclose(hz, float(verified_hz), rel_tol=1e-6):
+        return
+    sampled = check_design(design, hz)
+    if not sampled["ok"]:
+        raise SimulationError(
+            f"the design was verified at {float(verified_hz):g} Hz; flown at {hz:g} Hz its sampled loop has spectral "
+            f"radius {sampled['spectral_radius']:.6g} > {sampled['bound']:.6g} (its slowest mode decays at "
+            f"{sampled['decay_rate']:.4g} 1/s, {sampled['min_decay']:g} required): fly it at its own rate "
+            f"(controller_hz={float(verified_hz):g}), design it at this one, or ask for the mismatch "
+            "(plant_mismatch) for a study")
+
+
 def prepare_flight(design: SMCDesign, trim_point: TrimPoint, cfg: FlightConfig, ac: Aircraft,
                    ideal_model: IdealModel | None) -> FlightSetup:
     """Check a design against the aircraft and the configuration, and set up the flight.
@@ -152,6 +179,11 @@ def prepare_flight(design: SMCDesign, trim_point: TrimPoint, cfg: FlightConfig, 
         command's output is not tracked by the ideal model.
     """
     triple = flown_plant(design)
+    made_for = (design.plant.operating_point or {}).get("aircraft")
+    if made_for is not None and made_for != ac.name and not cfg.plant_mismatch:
+        raise SimulationError(f"the design was made for aircraft {made_for!r}, not {ac.name!r}: fly it on its own "
+                              "aircraft, or ask for the mismatch (FlightConfig(plant_mismatch=True)) for a "
+                              "robustness study")
     for what, pool, have in (("input", triple.inputs, ac.inputs), ("output", triple.outputs, ac.outputs)):
         for name in pool:
             if name not in have:
@@ -161,6 +193,7 @@ def prepare_flight(design: SMCDesign, trim_point: TrimPoint, cfg: FlightConfig, 
         raise SimulationError("duration_s and controller_hz must be > 0")
     frames = controller_frames(cfg.controller_hz, trim_point.dt_s, SimulationError)
     T = frames * trim_point.dt_s
+    check_flown_rate(design, 1.0 / T, mismatch_ok=cfg.plant_mismatch)
     tracked = tracked_outputs(triple, cfg)
     model = ideal_model if ideal_model is not None else default_ideal_model(triple, cfg, ac, tracked)
     if model is not None:
@@ -267,6 +300,7 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
     SimulationError
         If the design's signals are not the aircraft's, or the configuration is invalid.
     """
+    check_flight_arguments(design, trim_point, config)
     cfg = config or FlightConfig()
     ac = load_aircraft(aircraft if aircraft is not None else trim_point.aircraft)
     triple = flown_plant(design)

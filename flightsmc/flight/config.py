@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import SimulationError
+from ..safe_io import expect, integer, number, strict_float
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..ideal_model import IdealModel
@@ -26,6 +27,10 @@ _TURB_TYPES = {"culp": 2, "dryden": 3, "tustin": 4}
 
 #: Named turbulence levels: (MIL-F-8785C severity index, wind at 20 ft [ft/s]).
 TURBULENCE_PRESETS = {"light": (3, 15.0), "moderate": (4, 30.0), "severe": (6, 45.0)}
+#: Largest turbulence wind at 20 ft [ft/s] a flight accepts (about 120 kt, past MIL-F-8785C's tables).
+MAX_WIND_FPS = 200.0
+#: Largest turbulence seed (JSBSim reads ``atmosphere/randomseed`` as a signed 32-bit integer).
+MAX_SEED = 2**31 - 1
 
 
 @dataclass(frozen=True)
@@ -43,10 +48,13 @@ class Command:
     width_s: float = 2.0
 
     def __post_init__(self) -> None:
+        if not isinstance(self.output, str) or not self.output:
+            raise SimulationError(f"command output: expected an output's name such as 'theta', got {self.output!r}")
         if self.kind not in ("step", "doublet"):
             raise SimulationError(f"command kind must be 'step' or 'doublet', got {self.kind!r}")
-        if not (math.isfinite(self.amplitude) and self.width_s > 0 and self.start_s >= 0):
-            raise SimulationError(f"command on {self.output!r}: need a finite amplitude, width_s > 0, start_s >= 0")
+        number(self.amplitude, f"command on {self.output!r}: amplitude", SimulationError)
+        number(self.start_s, f"command on {self.output!r}: start_s", SimulationError, lo=0.0)
+        number(self.width_s, f"command on {self.output!r}: width_s", SimulationError, lo=0.0, lo_open=True)
 
     @classmethod
     def parse(cls, text: str) -> Command:
@@ -61,16 +69,19 @@ class Command:
             Naming the part that does not parse.
         """
         form = "OUT=step:AMP[@START] or OUT=doublet:AMP[@START[/WIDTH]], e.g. q=doublet:0.05@2/3 or V=step:10@15"
+        expect(text, str, "--command", SimulationError, hint=form)
         out, eq, rest = text.partition("=")
         kind, colon, spec = rest.partition(":")
         if not (eq and colon and out.strip() and kind.strip()):
             raise SimulationError(f"--command {text!r}: expected {form}")
-        amp, _, timing = spec.partition("@")
-        start, _, width = timing.partition("/")
+        amp, at, timing = spec.partition("@")
+        start, slash, width = timing.partition("/")
         if width and kind.strip() != "doublet":
             raise SimulationError(f"--command {text!r}: only a doublet has a /WIDTH ({form})")
+        if (at and not start) or (slash and not width):
+            raise SimulationError(f"--command {text!r}: a number must follow '@' and '/' ({form})")
         try:
-            values = [float(amp), float(start) if start else 1.0, float(width) if width else 2.0]
+            values = [strict_float(amp), strict_float(start) if start else 1.0, strict_float(width) if width else 2.0]
         except ValueError:
             raise SimulationError(f"--command {text!r}: amplitude, start and width must be numbers ({form})") from None
         if not all(math.isfinite(v) for v in values):
@@ -119,6 +130,15 @@ class Turbulence:
     windspeed_20ft_fps: float = 25.0
     seed: int = 0
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.kind, str) or self.kind not in _TURB_TYPES:
+            raise SimulationError(f"turbulence kind must be one of {sorted(_TURB_TYPES)}, got {self.kind!r}")
+        if isinstance(self.severity, bool) or not isinstance(self.severity, int) or not 0 <= self.severity <= 7:
+            raise SimulationError(f"turbulence severity must be an integer 0..7, got {self.severity!r}")
+        number(self.windspeed_20ft_fps, "turbulence windspeed_20ft_fps", SimulationError, lo=0, hi=MAX_WIND_FPS)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed <= MAX_SEED:
+            raise SimulationError(f"turbulence seed must be an integer 0..{MAX_SEED}, got {self.seed!r}")
+
     @classmethod
     def preset(cls, name: str, *, seed: int = 0) -> Turbulence | None:
         """``none`` (None), ``light`` (severity 3, 15 ft/s at 20 ft: the main job's), ``moderate`` (4, 30 ft/s)
@@ -137,10 +157,6 @@ class Turbulence:
         return cls(kind="dryden", severity=severity, windspeed_20ft_fps=wind, seed=seed)
 
     def properties(self) -> dict[str, float]:
-        if self.kind not in _TURB_TYPES:
-            raise SimulationError(f"turbulence kind must be one of {sorted(_TURB_TYPES)}, got {self.kind!r}")
-        if not 0 <= self.severity <= 7:
-            raise SimulationError(f"turbulence severity must be 0..7, got {self.severity}")
         return {
             "atmosphere/randomseed": float(self.seed),
             "atmosphere/turb-type": float(_TURB_TYPES[self.kind]),
@@ -157,6 +173,11 @@ class Gust:
     east_fps: float = 0.0
     down_fps: float = 0.0
     start_s: float = 5.0
+
+    def __post_init__(self) -> None:
+        for name in ("north_fps", "east_fps", "down_fps"):
+            number(getattr(self, name), f"gust {name}", SimulationError, lo=-MAX_WIND_FPS, hi=MAX_WIND_FPS)
+        number(self.start_s, "gust start_s", SimulationError, lo=0.0)
 
 
 @dataclass(frozen=True)
@@ -218,6 +239,9 @@ class FlightConfig:
         (:class:`ComplementaryAirspeed`): the air data below ω_c, the inertial speed above, so gusts
         are not chased. ``None``: the design's own choice (``info["complementary"]``); ``{}``: none.
         The recorded and scored outputs stay the air data.
+    plant_mismatch : bool
+        Fly a design on another aircraft than the one its triple was linearised from (a robustness study); by
+        default such a flight is refused.
     backlash_compensation : bool
         Command each input with a catalogue ``backlash`` through its inverse
         (:class:`~flightsmc.flight.backlash.BacklashInverse`), so that its surface goes where the law
@@ -250,6 +274,70 @@ class FlightConfig:
     command_lag_s: float = 0.1
     complementary: Mapping[str, float] | None = None
     backlash_compensation: bool = True
+    plant_mismatch: bool = False
+
+    def __post_init__(self) -> None:
+        from ..defaults import MAX_DURATION_S
+
+        expect(self.commands, (tuple, list), "commands", SimulationError, hint="a tuple of Command")
+        for c in self.commands:
+            expect(c, Command, "commands", SimulationError, hint="e.g. Command.parse('q=doublet:0.05@2/2')")
+        expect(self.turbulence, (Turbulence, type(None)), "turbulence", SimulationError,
+               hint="e.g. Turbulence.preset('light')")
+        expect(self.gust, (Gust, type(None)), "gust", SimulationError)
+        for name in ("initial_offset", "properties", "sensor_noise", "sensor_bias", "actuator_tau_s",
+                     "actuator_gain"):
+            expect(getattr(self, name), Mapping, name, SimulationError, hint="a mapping of name to number")
+        expect(self.complementary, (Mapping, type(None)), "complementary", SimulationError)
+        for name in ("anti_windup", "backlash_compensation", "plant_mismatch"):
+            expect(getattr(self, name), bool, name, SimulationError)
+        number(self.duration_s, "duration_s", SimulationError, lo=0.0, hi=MAX_DURATION_S, lo_open=True)
+        number(self.controller_hz, "controller_hz", SimulationError, lo=0.0, hi=math.inf, lo_open=True)
+        if self.duration_s * self.controller_hz < 1.0:
+            raise SimulationError(f"a flight of {self.duration_s:g} s at {self.controller_hz:g} Hz runs the law not "
+                                  "once: fly longer or at a higher controller rate")
+        for what in ("alpha_limits_deg", "nz_limits", "pitch_limits_deg"):
+            pair = getattr(self, what)
+            if not (isinstance(pair, (tuple, list)) and len(pair) == 2):
+                raise SimulationError(f"{what}: expected a pair (lo, hi), got {pair!r}")
+            lo = number(pair[0], f"{what} lo", SimulationError)
+            if not number(pair[1], f"{what} hi", SimulationError) > lo:
+                raise SimulationError(f"{what}: expected finite (lo, hi) with lo < hi, got {tuple(pair)}")
+        if self.tracked is not None:
+            expect(self.tracked, (tuple, list), "tracked", SimulationError, hint="output names, or None")
+            for name in self.tracked:
+                expect(name, str, "tracked", SimulationError, hint="output names")
+        integer(self.sample_every, "sample_every", SimulationError, lo=1)
+        integer(self.noise_seed, "noise_seed", SimulationError, lo=0, hi=2**32 - 1)
+        for name, value in self.initial_offset.items():
+            number(value, f"initial_offset[{name!r}]", SimulationError)
+        for name, value in (self.complementary or {}).items():
+            number(value, f"complementary[{name!r}]", SimulationError, lo=0.0, lo_open=True)
+        number(self.bank_limit_deg, "bank_limit_deg", SimulationError, lo=0.0, hi=180.0, lo_open=True)
+        number(self.min_agl_ft, "min_agl_ft", SimulationError, lo=-math.inf, hi=math.inf)
+        for name, tau in self.actuator_tau_s.items():
+            number(tau, f"actuator_tau_s[{name!r}]", SimulationError, lo=0.0, hi=MAX_ACTUATOR_TAU_S)
+        for name, gain in self.actuator_gain.items():
+            number(gain, f"actuator_gain[{name!r}]", SimulationError, lo=0.0, hi=MAX_EFFECTIVENESS)
+        for name, sd in self.sensor_noise.items():
+            number(sd, f"sensor_noise[{name!r}]", SimulationError, lo=0.0, hi=math.inf)
+        for name, bias in self.sensor_bias.items():
+            number(bias, f"sensor_bias[{name!r}]", SimulationError, lo=-math.inf, hi=math.inf)
+        for name, value in self.properties.items():
+            number(value, f"properties[{name!r}]", SimulationError, lo=-math.inf, hi=math.inf)
+        number(self.mass_delta_lbs, "mass_delta_lbs", SimulationError, lo=-math.inf, hi=math.inf)
+        number(self.cg_shift_in, "cg_shift_in", SimulationError, lo=-math.inf, hi=math.inf)
+        number(self.command_lag_s, "command_lag_s", SimulationError, lo=0.0, hi=MAX_ACTUATOR_TAU_S)
+        outputs = [c.output for c in self.commands]
+        repeated = sorted({o for o in outputs if outputs.count(o) > 1})
+        if repeated:
+            raise SimulationError(f"commands: more than one command on {repeated}; give one per output")
+
+
+#: Largest actuator lag time constant [s] a flight accepts (a lag of minutes is a disconnected actuator).
+MAX_ACTUATOR_TAU_S = 10.0
+#: Largest input effectiveness factor a flight accepts (0 is a failed actuator).
+MAX_EFFECTIVENESS = 10.0
 
 
 @dataclass(frozen=True)

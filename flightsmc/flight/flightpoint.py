@@ -38,6 +38,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 from ..errors import FlightPointError
+from ..safe_io import expect
 
 __all__ = ["SPEED_KEYS", "FLIGHT_POINT_KEYS", "MAX_GRID_POINTS", "FlightPoint", "parse_flight_point", "parse_grid"]
 
@@ -194,6 +195,7 @@ def parse_flight_point(text: str | FlightPoint) -> FlightPoint:
     """
     if isinstance(text, FlightPoint):
         return text
+    expect(text, str, "flight point", FlightPointError, hint="e.g. 'mach=0.45,alt_ft=10000' or a FlightPoint")
     source = f"flight point {text!r}"
     values = {k: _number(k, v, source) for k, v in _split_pairs(text, "flight point")}
     return _build(values, source)

@@ -102,6 +102,12 @@ _PROPAGATE_OWNED = re.compile(
 
 SAMPLINGS = ("frame_end", "fcs")
 
+#: Top-level property folders JSBSim's own models write: an exported law never writes inside them.
+JSBSIM_NAMESPACES = frozenset({
+    "accelerations", "aero", "atmosphere", "attitude", "external_reactions", "fcs", "flight-path", "forces",
+    "gear", "ic", "inertia", "metrics", "moments", "position", "propulsion", "simulation", "velocities",
+})
+
 
 _COMMENT_UNSAFE = re.compile(r"[^A-Za-z0-9 _.,=:;+()/*#@%-]")
 
@@ -335,11 +341,11 @@ def _dt_of(design: SMCDesign, ac: Aircraft, dt_s: float | None) -> float:
     return dt
 
 
-def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, controller_hz: float = 100.0,
+def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, controller_hz: float | None = None,
                dt_s: float | None = None, u0: Sequence[float] | None = None, y0: Sequence[float] | None = None,
                ideal_model: Any = "lqr", tracked: Sequence[str] | None = None, prefix: str | None = None,
                sampling: str = "frame_end", complementary: Mapping[str, float] | None = None,
-               anti_windup: bool = True) -> ExportedSystem:
+               anti_windup: bool = True, rate_mismatch_ok: bool = False) -> ExportedSystem:
     """The JSBSim ``<system>`` of a design (see the module docstring).
 
     Parameters
@@ -348,8 +354,11 @@ def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, con
         Designed on a triple linearised from ``aircraft``'s ``channel``.
     aircraft : str or Aircraft
     channel : str
-    controller_hz : float
-        Controller rate; the law runs every ``round(1 / (controller_hz dt))`` frames.
+    controller_hz : float, optional
+        Controller rate (default: the rate the design was verified at, else 100 Hz); the law runs every
+        ``round(1 / (controller_hz dt))`` frames. Another rate is refused where the design's sampled loop
+        fails its requirement (:func:`~flightsmc.flight.closed_loop.check_flown_rate`) unless
+        ``rate_mismatch_ok``.
     dt_s : float, optional
         JSBSim time step the system will run at (default: the design's, else the catalogue's).
     u0, y0 : sequence of float, optional
@@ -385,8 +394,13 @@ def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, con
     if sampling not in SAMPLINGS:
         raise DesignError(f"sampling must be one of {list(SAMPLINGS)}, got {sampling!r}")
     dt = _dt_of(design, ac, dt_s)
+    from .closed_loop import check_flown_rate
+
+    if controller_hz is None:
+        controller_hz = float((design.info.get("sampled") or {}).get("hz", 100.0))
     frames = controller_frames(controller_hz, dt, DesignError)
     T = frames * dt
+    check_flown_rate(design, 1.0 / T, mismatch_ok=rate_mismatch_ok)
     op = triple.operating_point
     u0 = [float(v) for v in (op["u0"] if u0 is None else u0)]
     y0 = [float(v) for v in (op["y0"] if y0 is None else y0)]
@@ -396,6 +410,9 @@ def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, con
     P = prefix or f"flightsmc/{_safe(ch.name)}"
     if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_-]*(/[A-Za-z_][A-Za-z0-9_-]*)*", P):
         raise DesignError(f"prefix {P!r} is not a JSBSim property path (letters, digits, '_', '-', '/')")
+    if P.split("/")[0] in JSBSIM_NAMESPACES:
+        raise DesignError(f"prefix {P!r} is inside JSBSim's own {P.split('/')[0]}/ properties, which its models "
+                          f"write; choose a folder of your own, e.g. flightsmc/{_safe(ch.name)}")
 
     model = None
     if ideal_model == "lqr":

@@ -28,6 +28,7 @@ from .aircraft import Aircraft, load_aircraft
 from .bookkeeping import FLIGHT_PROPERTIES, RECORDED_FLIGHT_DATA, FlightRun, RunBook
 from .closed_loop import (
     apply_flight_settings,
+    check_flight_arguments,
     check_signal_maps,
     departure_reason,
     prepare_flight,
@@ -118,6 +119,7 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
         system does not model, and for an input with a catalogue backlash unless
         ``backlash_compensation`` is off (the exported system does not compensate it).
     """
+    check_flight_arguments(design, trim_point, config)
     cfg = config or FlightConfig()
     ac = load_aircraft(aircraft if aircraft is not None else trim_point.aircraft)
     triple = design.plant
@@ -142,7 +144,8 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
     if system is None:
         system = system_xml(design, ac, channel_of(design, ac), controller_hz=cfg.controller_hz, dt_s=dt,
                             u0=u0.tolist(), y0=y0.tolist(), ideal_model=model if reference == "xml" else None,
-                            complementary=complementary, anti_windup=cfg.anti_windup)
+                            complementary=complementary, anti_windup=cfg.anti_windup,
+                            rate_mismatch_ok=cfg.plant_mismatch)
     if bool(system.props.get("excess")) != (cfg.anti_windup and getattr(design.law(), "clipped", None) is not None):
         raise SimulationError(f"the system was exported {'with' if system.props.get('excess') else 'without'} the "
                               f"law's anti-windup but the flight has anti_windup={cfg.anti_windup}; export it with "

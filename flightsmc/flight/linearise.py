@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import LinearisationError
+from ..safe_io import expect
 from ..triple import DesignTriple
 from .aircraft import STATE_UNITS, Aircraft, Channel, load_aircraft
 from .engine import augment_engine_lag, identify_engine_lag
@@ -347,6 +348,7 @@ def linearise(
     LinearisationError
         Non-smooth model at the point, or a session whose FCS choice differs from the trim's.
     """
+    expect(trim_point, TrimPoint, "trim_point", LinearisationError, hint="trim one with flightsmc.trim")
     ac = load_aircraft(aircraft if aircraft is not None else trim_point.aircraft)
     ch = ac.channel(channel)
     if ch.fcs is not None and ch.fcs != trim_point.fcs:

@@ -8,11 +8,16 @@ bounded by their capacity); the CG then moves along x by moving the model's firs
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 from ..errors import SimulationError
 
 __all__ = ["apply_mass_change", "MASS_PROPERTIES"]
+
+#: Largest CG shift, as a fraction of the model's mean aerodynamic chord (``metrics/cbarw-ft``): aircraft fly with
+#: their CG inside about a quarter of the chord.
+MAX_CG_SHIFT_MAC = 0.25
 
 #: The properties a mass or CG change needs in the model.
 MASS_PROPERTIES = ("inertia/pointmass-weight-lbs", "inertia/pointmass-location-X-inches",
@@ -29,6 +34,13 @@ def apply_mass_change(session: Any, mass_delta_lbs: float, cg_shift_in: float) -
         If the model carries too little fuel, a tank would overflow, or it has no point mass.
     """
     s = session
+    for name, value in (("mass_delta_lbs", mass_delta_lbs), ("cg_shift_in", cg_shift_in)):
+        if not math.isfinite(value):
+            raise SimulationError(f"{name}: expected a finite number, got {value!r}")
+    mac_in = 12.0 * s.get("metrics/cbarw-ft") if s.has("metrics/cbarw-ft") else math.inf
+    if abs(cg_shift_in) > MAX_CG_SHIFT_MAC * mac_in:
+        raise SimulationError(f"cg_shift_in={cg_shift_in:g} in: more than {MAX_CG_SHIFT_MAC:g} of the model's mean "
+                              f"aerodynamic chord ({mac_in:.4g} in) from its CG; the aircraft cannot fly there")
     written: dict[str, float] = {}
     W, cg = s.get("inertia/weight-lbs"), s.get("inertia/cg-x-in")
     if mass_delta_lbs:

@@ -47,6 +47,9 @@ class PoleRegion:
     KEYS: ClassVar[tuple[str, ...]] = ("re_max", "re_min", "abs_max", "zeta_min")
     DEFAULT: ClassVar[PoleRegion]
 
+    def __post_init__(self) -> None:
+        self.validate()
+
     @classmethod
     def parse(cls, text: str) -> PoleRegion:
         """Parse ``"re_max=-0.45,abs_max=0.8"`` into a validated region.
