@@ -542,21 +542,28 @@ def cli_number(*, lo: float = -math.inf, hi: float = math.inf, lo_open: bool = F
 
 def controller_frames(controller_hz: Any, dt_s: float, error: type[FlightSmcError], *,
                       option: str = "controller_hz") -> int:
-    """Frames of ``dt_s`` per controller period: ``round(1 / (controller_hz dt_s))``, refusing a rate
-    faster than the frame rate 1/dt (it used to be run at 1/dt silently) or slower than one period
-    in 10^6 frames.
+    """Frames of ``dt_s`` per controller period, 1 / (controller_hz dt_s), which must be a whole number: the law
+    runs on a frame, so 100 Hz on a 120 Hz model would fly at 120 Hz (it used to, without a word). A rate
+    faster than the frame rate 1/dt or slower than one period in 10^6 frames is refused too.
 
     Raises
     ------
     error
-        Naming the option, the rate and the limits.
+        Naming the option, the rate and the nearest rates that are whole numbers of frames.
     """
     frame_hz = 1.0 / dt_s
     hz = number(controller_hz, option, error, lo=0.0, lo_open=True)
     if not frame_hz * 1e-6 <= hz <= frame_hz * (1 + 1e-9):
         raise error(f"{option} = {hz:g} Hz: expected a rate between {frame_hz * 1e-6:g} Hz and JSBSim's frame rate "
                     f"1/dt = {frame_hz:g} Hz (the law runs at most once per frame)")
-    return max(1, int(round(frame_hz / hz)))
+    ratio = frame_hz / hz
+    frames = max(1, int(round(ratio)))
+    if abs(ratio - frames) > 1e-6 * ratio:
+        near = sorted({frame_hz / k for k in (math.floor(ratio), math.ceil(ratio)) if k >= 1}, reverse=True)
+        raise error(f"{option} = {hz:g} Hz is not a whole number of JSBSim frames (1/dt = {frame_hz:g} Hz, "
+                    f"{ratio:.4g} frames a period): the nearest rates that are: "
+                    f"{' or '.join(f'{r:.6g} Hz' for r in near)}")
+    return frames
 
 
 # ---------------------------------------------------------------------------------------------

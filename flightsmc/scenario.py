@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from .defaults import DEFAULT_CONTROLLER_HZ
 from .errors import DesignError, FlightSmcError, SimulationError
 from .flight.closed_loop import Command, FlightConfig, FlightRun, Turbulence, check_flown_rate, fly
 from .flight.config import MAX_SEED
@@ -66,6 +67,8 @@ class ScenarioSpec:
     duration_s : float
         Default duration of each run.
     controller_hz : float
+        The rate the scenario designs at and flies (a whole number of JSBSim frames; default
+        :data:`~flightsmc.defaults.DEFAULT_CONTROLLER_HZ`).
     """
 
     name: str
@@ -80,7 +83,7 @@ class ScenarioSpec:
     design_options: Mapping[str, Any] = field(default_factory=dict)
     method_options: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     duration_s: float = 60.0
-    controller_hz: float = 100.0
+    controller_hz: float = DEFAULT_CONTROLLER_HZ
 
     def options(self, method: str | None = None) -> dict[str, Any]:
         """The design options ``method`` (None: the scenario's own) takes from this scenario: its own method all
@@ -301,7 +304,8 @@ def design_scenario(spec: ScenarioSpec, *, method: str | None = None,
         chosen = analyze(triple).method
     options = spec.options(None if method is None or method == spec.method else chosen)
     # The runner holds each command for a whole number of JSBSim frames: design at the rate it will fly.
-    frames = max(1, int(round(1.0 / (spec.controller_hz * tp_design.dt_s))))
+    frames = controller_frames(spec.controller_hz, tp_design.dt_s, SimulationError,
+                               option=f"{spec.name}: controller_hz")
     rate = options_for(chosen, {"controller_hz": 1.0 / (frames * tp_design.dt_s)})
     options = rate | dict(options)  # a method with a controller_hz option designs at the rate it is flown
     return ac, tp_design, triple, design_for(triple, method=chosen, options=options)
@@ -503,14 +507,15 @@ def fly_design_file(path: str | Path, *, points: Sequence[str] | None, out: Path
     if not all(wanted):
         raise SimulationError(f"{path}: give --point (the triple names no flight point)")
     check_distinct_points(wanted)
-    frames = controller_frames(config.controller_hz, ac.dt_s, SimulationError, option="--controller-hz")
+    hz = design.controller_hz if config.controller_hz is None else config.controller_hz
+    frames = controller_frames(hz, ac.dt_s, SimulationError, option="--controller-hz")
     check_flown_rate(design, 1.0 / (frames * ac.dt_s), mismatch_ok=config.plant_mismatch)  # before any output
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
     with output_folder(out) as out:
         name = Path(path).stem
         say(f"[fly] {design.method} design of {ac.name} channel {op['channel']!r} (designed at "
             f"{op.get('flight_point')}) at {len(wanted)} point(s), {config.duration_s:g} s each, controller "
-            f"{controller} at {config.controller_hz:g} Hz")
+            f"{controller} at {1.0 / (frames * ac.dt_s):g} Hz")
         trims = [trim(ac, p) for p in wanted]
         rows = fly_points(design, ac, trims, config, out=out, name=name, seed=seed, controller=controller, say=say)
         summary = {"design": str(path), "aircraft": ac.name, "channel": op["channel"],

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from .analysis import complex_pairs
+from .defaults import DEFAULT_CONTROLLER_HZ
 from .errors import DesignError, FlightSmcError, TripleError
 from .integral import DEFAULT_TRACKING_TIME_S, integral_law, plant_of
 from .safe_io import NON_FINITE_JSON, check_keys, json_number, number, read_json, to_jsonable, write_json
@@ -122,6 +123,13 @@ class SMCDesign:
         integral-action states and outputs of ``info["integral"]``, or :attr:`triple` itself."""
         outputs = self.info.get("integral")
         return plant_of(self.triple, outputs) if outputs else self.triple
+
+    @property
+    def controller_hz(self) -> float:
+        """The rate [Hz] the design was verified at (``info["sampled"]["hz"]``, :func:`flightsmc.methods.verified`),
+        at which every runner and the export fly it by default; :data:`~flightsmc.defaults.DEFAULT_CONTROLLER_HZ`
+        for a design made outside :func:`~flightsmc.methods.design`."""
+        return float((self.info.get("sampled") or {}).get("hz", DEFAULT_CONTROLLER_HZ))
 
     def law(self) -> Any:
         """The runtime control law of this design (see :mod:`flightsmc.smc.laws`).

@@ -32,6 +32,7 @@ SPEC = ScenarioSpec(
     turbulence=Turbulence(kind="dryden", severity=3, windspeed_20ft_fps=15.0),
     design_options={"region": "re_max=-0.6,abs_max=6"},
     duration_s=60.0,
+    controller_hz=120.0,  # every JSBSim frame
 )
 
 if __name__ == "__main__":

@@ -59,6 +59,7 @@ def _setup(case: str, d: Path, base: dict) -> list[str]:
 
     t, dj = put("t.json", triple), put("good.json", design)
     (d / "adir").mkdir()
+    (d / "adir" / "flightsmc_longitudinal_att.xml").mkdir()  # where export-jsbsim -o adir would write
     put("evil.py", "from pathlib import Path\nPath(__file__).with_name('evil-ran').write_text('ran')\nSPEC = None\n")
     cases = {
         # defect 4: unbounded work
@@ -86,8 +87,9 @@ def _setup(case: str, d: Path, base: dict) -> list[str]:
         "simulate --metrics a directory": lambda: ["simulate", dj, "--metrics", str(d / "adir")],
         "simulate --metrics before a failing --rrd": lambda: ["simulate", dj, "--metrics", str(d / "m.json"),
                                                               "--rrd", str(d / "nope" / "r.rrd")],
-        "export -o a directory": lambda: ["export-jsbsim", dj, "--aircraft", "f16", "--channel", "longitudinal_att",
-                                          "-o", str(d / "adir")],
+        "export -o a folder whose system file is a directory": lambda: ["export-jsbsim", dj, "--aircraft", "f16",
+                                                                        "--channel", "longitudinal_att",
+                                                                        "-o", str(d / "adir")],
         "envelope --out-dir a file": lambda: ["envelope", "f16", "--grid", "mach=0.3,alt_ft=5000", "--channel",
                                               "longitudinal_att", "--out-dir", t],
         "JSON nested 100000 deep": lambda: ["analyze", put("deep.json", _deep(100_000))],
@@ -145,7 +147,7 @@ MESSAGES = {
     "linearize -o in a missing folder": "does not exist",
     "simulate --metrics a directory": "is a directory",
     "simulate --metrics before a failing --rrd": "--rrd",
-    "export -o a directory": "is a directory",
+    "export -o a folder whose system file is a directory": "is a directory",
     "envelope --out-dir a file": "is not a folder",
     "JSON nested 100000 deep": "nested deeper than",
     "JSON nested 100 deep": "nested deeper than",

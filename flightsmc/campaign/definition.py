@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from ..catalogue import load_scenario, scenario_dir, scenario_names
-from ..defaults import MAX_DURATION_S
+from ..defaults import DEFAULT_CONTROLLER_HZ, MAX_DURATION_S
 from ..errors import CampaignError, FlightSmcError
 from ..safe_io import confined, plain_name
 from ..tables import TomlTable
@@ -382,7 +382,7 @@ def load_campaign(path: str | Path) -> Campaign:
     if len(set(points)) != len(points):
         f.fail(f"flight.points repeats a flight point: {points}")
     duration = f.get("duration_s", float, default=spec.duration_s if spec else 30.0)
-    hz = f.get("controller_hz", float, default=spec.controller_hz if spec else 100.0)
+    hz = f.get("controller_hz", float, default=spec.controller_hz if spec else DEFAULT_CONTROLLER_HZ)
     if not (0 < duration <= MAX_DURATION_S and 0 < hz <= 1e4):
         f.fail(f"flight.duration_s must be in (0, {MAX_DURATION_S:g}] s and flight.controller_hz in (0, 10000] Hz, "
                f"got {duration} and {hz}")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from ..errors import DesignError, SimulationError
 from ..flight.aircraft import load_aircraft
-from ..flight.jsbsim_export import SAMPLINGS, system_xml
+from ..flight.jsbsim_export import SAMPLINGS, safe_property_name, system_xml
 from ..flight.jsbsim_root import aircraft_root
 from ..safe_io import StagedOutputs, cli_number
 from ..smcdesign import load_design
@@ -17,7 +17,15 @@ __all__ = ["register"]
 
 def _cmd_export(args: argparse.Namespace) -> int:
     design = load_design(args.design)
-    ac = load_aircraft(args.aircraft)
+    op = design.plant.operating_point
+    aircraft, channel = args.aircraft or op.get("aircraft"), args.channel or op.get("channel")
+    if not aircraft or not channel:
+        raise DesignError(f"{args.design}: the design's triple names no aircraft or channel (it was not linearised "
+                          "from a catalogue aircraft): give --aircraft and --channel")
+    args.channel = channel
+    ac = load_aircraft(aircraft)
+    if args.output.suffix.lower() != ".xml":  # a folder: the system's own file name inside it
+        args.output = args.output / f"flightsmc_{safe_property_name(ac.channel(channel).name)}.xml"
     tracked = None
     if args.tracked:
         tracked = tuple(t.strip() for t in args.tracked.split(",") if t.strip())
@@ -50,9 +58,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("export-jsbsim", help="write a design as a JSBSim <system> (flies inside JSBSim)")
     p.add_argument("design", type=Path, help="design JSON (flightsmc.design/1): static, compensator or observer, "
                    "with or without integral action")
-    p.add_argument("--aircraft", required=True, help="catalogue name or TOML path")
-    p.add_argument("--channel", required=True)
-    p.add_argument("-o", "--output", type=Path, required=True, help="system XML to write")
+    p.add_argument("--aircraft", help="catalogue name or TOML path (default: the design's)")
+    p.add_argument("--channel", help="the aircraft's channel (default: the design's)")
+    p.add_argument("-o", "--output", type=Path, required=True,
+                   help="system XML to write, or a folder to write flightsmc_<channel>.xml into")
     p.add_argument("--controller-hz", type=cli_number(lo=0, lo_open=True), default=None,
                    help="controller rate (default: the rate the design was verified at)")
     p.add_argument("--plant-mismatch", dest="plant_mismatch", choices=["ok"], default=None,

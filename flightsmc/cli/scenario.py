@@ -35,10 +35,6 @@ def _cmd_fly(args: argparse.Namespace) -> int:
     lags = parse_assignments(args.actuator_lag, "--actuator-lag")
     if any(v < 0 for v in lags.values()):
         raise SimulationError(f"--actuator-lag: time constants must be >= 0 s, got {lags}")
-    if args.controller_hz is None:  # the rate the design was verified at
-        from ..smcdesign import load_design
-
-        args.controller_hz = float((load_design(args.design).info.get("sampled") or {}).get("hz", 60.0))
     config = FlightConfig(duration_s=args.duration, controller_hz=args.controller_hz, commands=commands,
                           turbulence=Turbulence.preset(args.turbulence, seed=args.seed),
                           actuator_gain=parse_assignments(args.actuator_gain, "--actuator-gain"),

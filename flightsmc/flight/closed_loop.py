@@ -34,7 +34,7 @@ from ..smcdesign import SMCDesign
 from .aircraft import Aircraft, load_aircraft
 from .backlash import BacklashInverse
 from .bookkeeping import FLIGHT_PROPERTIES, RECORDED_FLIGHT_DATA, FlightRun, RunBook, euler_to_quaternion
-from .config import TURBULENCE_PRESETS, Command, FlightConfig, FlightSetup, Gust, Turbulence
+from .config import TURBULENCE_PRESETS, Command, FlightConfig, FlightSetup, Gust, Turbulence, check_runs_once
 from .fdm import Session, trimmed_session
 from .mass import apply_mass_change
 from .trim import TrimPoint
@@ -157,7 +157,7 @@ def check_flown_rate(design: SMCDesign, hz: float, *, mismatch_ok: bool = False)
     ``mismatch_ok`` (``FlightConfig.plant_mismatch``) flies it anyway, for a study."""
     verified_hz = (design.info.get("sampled") or {}).get("hz")
     if verified_hz is None or mismatch_ok or math.isclose(hz, float(verified_hz), rel_tol=1e-6):
-        return
+        return  # a design made outside methods.design has no rate of its own to hold
     sampled = check_design(design, hz)
     if not sampled["ok"]:
         raise SimulationError(
@@ -189,9 +189,9 @@ def prepare_flight(design: SMCDesign, trim_point: TrimPoint, cfg: FlightConfig, 
             if name not in have:
                 raise SimulationError(f"design {what} {name!r} is not an {what} of aircraft {ac.name!r} "
                                       f"(it has {sorted(have)})")
-    if not (cfg.duration_s > 0 and cfg.controller_hz > 0):
-        raise SimulationError("duration_s and controller_hz must be > 0")
-    frames = controller_frames(cfg.controller_hz, trim_point.dt_s, SimulationError)
+    hz = design.controller_hz if cfg.controller_hz is None else cfg.controller_hz
+    check_runs_once(cfg.duration_s, hz)
+    frames = controller_frames(hz, trim_point.dt_s, SimulationError)
     T = frames * trim_point.dt_s
     check_flown_rate(design, 1.0 / T, mismatch_ok=cfg.plant_mismatch)
     tracked = tracked_outputs(triple, cfg)

@@ -187,8 +187,9 @@ class FlightConfig:
     Attributes
     ----------
     duration_s : float
-    controller_hz : float
-        Controller rate (zero-order hold); JSBSim runs at the trim's dt.
+    controller_hz : float, optional
+        Controller rate [Hz] (zero-order hold), a whole number of JSBSim frames (the trim's dt); ``None``:
+        the rate the design was verified at (:attr:`~flightsmc.smcdesign.SMCDesign.controller_hz`).
     commands : tuple of Command
     tracked : tuple of str, optional
         Outputs the ideal model's reference commands (default: the commanded outputs, padded
@@ -250,7 +251,7 @@ class FlightConfig:
     """
 
     duration_s: float = 30.0
-    controller_hz: float = 100.0
+    controller_hz: float | None = None
     commands: tuple[Command, ...] = ()
     tracked: tuple[str, ...] | None = None
     initial_offset: Mapping[str, float] = field(default_factory=dict)
@@ -292,10 +293,9 @@ class FlightConfig:
         for name in ("anti_windup", "backlash_compensation", "plant_mismatch"):
             expect(getattr(self, name), bool, name, SimulationError)
         number(self.duration_s, "duration_s", SimulationError, lo=0.0, hi=MAX_DURATION_S, lo_open=True)
-        number(self.controller_hz, "controller_hz", SimulationError, lo=0.0, hi=math.inf, lo_open=True)
-        if self.duration_s * self.controller_hz < 1.0:
-            raise SimulationError(f"a flight of {self.duration_s:g} s at {self.controller_hz:g} Hz runs the law not "
-                                  "once: fly longer or at a higher controller rate")
+        if self.controller_hz is not None:
+            number(self.controller_hz, "controller_hz", SimulationError, lo=0.0, hi=math.inf, lo_open=True)
+            check_runs_once(self.duration_s, self.controller_hz)
         for what in ("alpha_limits_deg", "nz_limits", "pitch_limits_deg"):
             pair = getattr(self, what)
             if not (isinstance(pair, (tuple, list)) and len(pair) == 2):
@@ -332,6 +332,13 @@ class FlightConfig:
         repeated = sorted({o for o in outputs if outputs.count(o) > 1})
         if repeated:
             raise SimulationError(f"commands: more than one command on {repeated}; give one per output")
+
+
+def check_runs_once(duration_s: float, controller_hz: float) -> None:
+    """Refuse a flight too short for its controller rate (the law would never run)."""
+    if duration_s * controller_hz < 1.0:
+        raise SimulationError(f"a flight of {duration_s:g} s at {controller_hz:g} Hz runs the law not once: fly "
+                              "longer or at a higher controller rate (controller_hz)")
 
 
 #: Largest actuator lag time constant [s] a flight accepts (a lag of minutes is a disconnected actuator).

@@ -142,7 +142,7 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
     dt = trim_point.dt_s
     u0, y0, model = setup.u0, setup.y0, setup.model
     if system is None:
-        system = system_xml(design, ac, channel_of(design, ac), controller_hz=cfg.controller_hz, dt_s=dt,
+        system = system_xml(design, ac, channel_of(design, ac), controller_hz=1.0 / setup.T, dt_s=dt,
                             u0=u0.tolist(), y0=y0.tolist(), ideal_model=model if reference == "xml" else None,
                             complementary=complementary, anti_windup=cfg.anti_windup,
                             rate_mismatch_ok=cfg.plant_mismatch)
@@ -159,7 +159,7 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
     frames, T = system.frames, system.period_s
     if abs(T - setup.T) > 1e-12:
         raise SimulationError(f"the system runs every {T:g} s but the configuration asks for "
-                              f"{cfg.controller_hz:g} Hz at dt = {dt:g} s")
+                              f"{1.0 / setup.T:g} Hz at dt = {dt:g} s")
     n_steps, R, Y_m, U_ff = setup.n_steps, setup.R, setup.Y_m, setup.U_ff
 
     s = session if session is not None else xml_session(trim_point, system, aircraft=ac)
