@@ -26,6 +26,7 @@ _COMMAND_MODULES = (
     "flightsmc.cli.campaign",
     "flightsmc.cli.scenario",
     "flightsmc.cli.view",
+    "flightsmc.cli.aircraft",
 )
 
 
