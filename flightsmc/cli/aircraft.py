@@ -128,6 +128,10 @@ def _check_point(ac: Any, fp: Any, channels: list[Any]) -> int:
                       f"vt {c['vt_fps']:.1f} ft/s, mach {c['mach']:.3f}, alpha {np.degrees(c['alpha_rad']):.2f} deg; "
                       + ", ".join(f"{k} {v:.4f}" for k, v in tp.inputs.items()))
             session, tp = sessions[fcs]
+            if tp is None:
+                print(f"  {ch.name}: not analysed (no trim at {fp.label})")
+                failures += 1
+                continue
             triple = linearise(tp, ch, aircraft=ac, session=session)
             a = analyze(triple)
         except FlightSmcError as exc:

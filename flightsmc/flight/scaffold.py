@@ -78,8 +78,9 @@ CL_MAX_GUESS = 1.4
 THRUST_STEP = 0.02
 """Throttle step (norm) of the thrust-slope measurement, as in the shipped files' descriptions."""
 
-_SPEED_FACTORS = (1.5, 2.0, 2.6, 3.4)  # trim grid: multiples of the clean stall speed
-_ALTITUDES = {"piston": (3000.0, 7000.0), "turbine": (10000.0, 20000.0)}  # ft
+# The trim grid: multiples of the clean stall speed, and altitudes (ft), by engine kind
+_SPEED_FACTORS = {"piston": (1.4, 1.7, 2.0, 2.4), "turbine": (1.5, 2.0, 2.6, 3.4)}
+_ALTITUDES = {"piston": (3000.0, 7000.0), "turbine": (10000.0, 20000.0)}
 _ALPHA_MAX_DEG = 10.0  # a default point needs a comfortable angle of attack ...
 _THROTTLE_MARGIN = 0.05  # ... and throttle authority both ways (norm)
 _SIGNS = re.compile(r"^\s*-\s*")
@@ -490,6 +491,8 @@ def _properties(facts: ModelFacts) -> list[tuple[str, float, str]]:
     if facts.mixture:
         out += [(f"fcs/mixture-cmd-norm[{i}]" if i else "fcs/mixture-cmd-norm", 1.0, "mixture rich" if i == 0 else "")
                 for i in range(len(facts.engines))]
+    if facts.engine_kind == "piston":
+        out.append(("propulsion/magneto_cmd", 3.0, "both magnetos on (a piston engine stops without a spark)"))
     out.append(("propulsion/set-running", -1.0, "every engine running"))
     return out
 
@@ -595,8 +598,9 @@ def _grid(session, kind: str) -> tuple[list[float], tuple[float, ...]]:
         raise AircraftError(f"JSBSim model {session.aircraft.model!r}: weight {weight:g} lbf, wing area "
                             f"{area:g} ft^2: cannot estimate a stall speed to choose flight points from")
     stall_kts = math.sqrt(2.0 * weight / (0.0023769 * area * CL_MAX_GUESS)) / 1.68781
-    speeds = sorted({5.0 * round(f * stall_kts / 5.0) for f in _SPEED_FACTORS})
-    return speeds, _ALTITUDES["piston" if kind == "piston" else "turbine"]
+    kind = "piston" if kind == "piston" else "turbine"
+    speeds = sorted({5.0 * round(f * stall_kts / 5.0) for f in _SPEED_FACTORS[kind]})
+    return speeds, _ALTITUDES[kind]
 
 
 def _trim_grid(session, speeds: Sequence[float], altitudes: Sequence[float]) -> list[tuple[GridTrim, object]]:
@@ -661,6 +665,10 @@ def _envelope(kept: Sequence[GridTrim]) -> str | None:
             + "|".join(a.split("=")[1] for a in alts))
 
 
+def _running(i: int) -> str:
+    return f"propulsion/engine[{i}]/set-running" if i else "propulsion/engine/set-running"
+
+
 @contextlib.contextmanager
 def _root(root: Path) -> Iterator[None]:
     """Sessions load models from the installed JSBSim root; another root is refused (for now)."""
@@ -708,6 +716,11 @@ def scaffold(model: str, *, root: str | Path | None = None, name: str | None = N
     draft = draft_text(facts, name=name)
     with _root(facts.root):
         session = new_session(_draft_aircraft(draft, name))
+    try:
+        session.run_ic()
+    except RuntimeError as exc:  # jsbsim's BaseError: e.g. a property FlightGear would define
+        raise AircraftError(f"JSBSim model {model!r} cannot be initialised outside FlightGear ({exc}); "
+                            "flightsmc sessions cannot fly it") from None
     speeds, altitudes = _grid(session, facts.engine_kind)
     rows = _trim_grid(session, speeds, altitudes)
     grid = tuple(g for g, _ in rows)
@@ -731,6 +744,10 @@ def scaffold(model: str, *, root: str | Path | None = None, name: str | None = N
             notes.append(f"the thrust did not change with the throttle at {order[0][0].point}: thrust scale is a guess")
     else:
         points = []
+        stopped = [i for i in range(len(facts.engines)) if session.get(_running(i)) == 0.0]
+        if stopped:
+            notes.append(f"engine(s) {stopped} stopped while trimming ({_running(stopped[0])} = 0): the model needs "
+                         "an engine start-up flightsmc does not know (magnetos, fuel, starter; see its scripts/)")
         warnings.append("no point of the grid trimmed comfortably: the default flight point is a placeholder")
         notes.append("no default flight point trimmed; the one given is a placeholder: find one with flightsmc trim")
     tried = ", ".join(f"{g.point} ({'kept' if g.kept else g.why or 'not kept'})" for g in grid)
