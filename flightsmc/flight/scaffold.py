@@ -613,7 +613,7 @@ def _trim_grid(session, speeds: Sequence[float], altitudes: Sequence[float]) -> 
             label = f"vc_kts={v:g},alt_ft={alt:g}"
             try:
                 tp = trim_in_session(session, label)
-            except FlightSmcError as exc:
+            except (FlightSmcError, ValueError) as exc:  # ValueError: scipy, on a model returning NaN
                 rows.append((GridTrim(label, False, False, why=str(exc).split(";")[0][:160]), None))
                 continue
             alpha = math.degrees(tp.conditions["alpha_rad"])
