@@ -297,10 +297,9 @@ def _replay_rate(tp: Any, properties: dict[str, float], run: Any, frames: int) -
     """Frames per second (wall clock, process CPU clock) of bare JSBSim replaying ``run``'s recorded
     commands open loop, each held for ``frames`` frames (the frames between two recorded samples): the
     same flight."""
-    from .flight.aircraft import load_aircraft
     from .flight.fdm import trimmed_session
 
-    ac = load_aircraft(tp.aircraft)
+    ac = tp.aircraft_entry()
     session = trimmed_session(tp, aircraft=ac)
     for prop, value in properties.items():
         session.fdm[prop] = value
@@ -342,6 +341,5 @@ def _bare_rate(tp: Any, properties: dict[str, float], frames: int) -> float:
 
 def load_aircraft_for(tp: Any) -> Any:
     """The catalogue aircraft of a trim point."""
-    from .flight.aircraft import load_aircraft
 
-    return load_aircraft(tp.aircraft)
+    return tp.aircraft_entry()

@@ -434,7 +434,11 @@ def scenario_main(spec: ScenarioSpec, doc: str, argv: Sequence[str] | None = Non
                         help=f"design method (default: the scenario's, {spec.method!r}); e.g. lqg for the baseline")
     parser.add_argument("--no-backlash-compensation", dest="backlash_compensation", action="store_false",
                         help="write inputs with a catalogue backlash as they are (default: through its inverse)")
+    parser.add_argument("--aircraft", metavar="FILE",
+                        help=f"the aircraft's catalogue file (default: {spec.aircraft!r} found by name)")
     args = parser.parse_args(argv)
+    if args.aircraft:
+        spec = replace(spec, aircraft=args.aircraft)
     try:
         points = [p.strip() for p in args.points.split(";") if p.strip()] if args.points else None
         summary = run_scenario(spec, out=args.out, duration_s=args.duration, seed=args.seed, flight_points=points,
@@ -482,16 +486,18 @@ def parse_assignments(text: str | None, option: str) -> dict[str, float]:
 
 
 def fly_design_file(path: str | Path, *, points: Sequence[str] | None, out: Path, config: FlightConfig,
-                    seed: int = 0, controller: str = "python", quiet: bool = False) -> dict[str, Any]:
+                    seed: int = 0, controller: str = "python", quiet: bool = False,
+                    aircraft: str | Path | None = None) -> dict[str, Any]:
     """Fly a ``design.json`` at flight points of its own aircraft and channel (from its triple's
-    ``operating_point``); write ``out/summary.json`` and per point a recording and a metrics JSON.
+    ``operating_point``: the aircraft file it carries, :func:`~flightsmc.flight.aircraft.aircraft_of`, or
+    ``aircraft`` when given); write ``out/summary.json`` and per point a recording and a metrics JSON.
 
     Raises
     ------
     DesignError, SimulationError, AircraftError, FlightPointError, TrimError
         A design that did not come from a JSBSim linearisation, bad points or settings.
     """
-    from .flight.aircraft import load_aircraft
+    from .flight.aircraft import aircraft_of
     from .flight.trim import trim
     from .smcdesign import load_design
 
@@ -501,7 +507,7 @@ def fly_design_file(path: str | Path, *, points: Sequence[str] | None, out: Path
         raise SimulationError(f"{path}: the design's triple has no operating_point.aircraft/channel: it was not "
                               "linearised from a catalogue aircraft (flightsmc linearize), so there is nothing to fly")
     plain_name(op["aircraft"], f"{path}: operating_point.aircraft", SimulationError)  # a name, never a path
-    ac = load_aircraft(op["aircraft"])
+    ac = aircraft_of(op, aircraft, source=str(path))
     ac.check_fits(design.plant, op["channel"], SimulationError)
     wanted = list(points) if points else [op.get("flight_point")]
     if not all(wanted):

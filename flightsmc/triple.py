@@ -429,3 +429,28 @@ def check_operating_point(op: Mapping[str, Any], source: str) -> None:
         if op.get(key) is not None and not (isinstance(op[key], str) and len(op[key]) <= 1000
                                             and op[key].isprintable()):
             raise TripleError(f"{source}.{key}: expected printable text, got {op[key]!r}"[:300])
+    if op.get("aircraft_file") is not None:
+        _check_aircraft_file(op["aircraft_file"], f"{source}.aircraft_file")
+
+
+#: Largest aircraft file a triple carries (the shipped ones are about 10 kB).
+MAX_AIRCRAFT_FILE_CHARS = 1_000_000
+
+
+def _check_aircraft_file(copy: Any, source: str) -> None:
+    """The copy of the aircraft file a triple carries: ``name`` (a file name), ``toml`` (its text) and
+    ``sha256`` (its hash, which must match: an edited copy is refused rather than flown)."""
+    import hashlib
+
+    if not isinstance(copy, Mapping):
+        raise TripleError(f"{source}: expected a mapping with name, sha256 and toml, got {copy!r}"[:300])
+    check_keys(copy, ("name", "sha256", "toml"), source, TripleError)
+    name, text, sha = copy.get("name"), copy.get("toml"), copy.get("sha256")
+    if not (isinstance(name, str) and name.isprintable() and 0 < len(name) <= 255 and "/" not in name):
+        raise TripleError(f"{source}.name: expected a file name, got {name!r}"[:300])
+    if not (isinstance(text, str) and len(text) <= MAX_AIRCRAFT_FILE_CHARS):
+        raise TripleError(f"{source}.toml: expected the aircraft file's text (at most {MAX_AIRCRAFT_FILE_CHARS} "
+                          "characters)")
+    if sha != hashlib.sha256(text.encode("utf-8")).hexdigest():
+        raise TripleError(f"{source}: its sha256 does not match its text: the copy was edited; linearise again "
+                          "from the aircraft file")

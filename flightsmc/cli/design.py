@@ -108,11 +108,12 @@ def design_report(design) -> list[str]:
     tuning = design.info.get("flight_tuning")
     if tuning:
         rms = tuning["predicted"].get("rms", {})
-        final = tuning["cost"] if tuning["cost"] is not None else tuning["cost_nominal"]
-        robust = tuning.get("robust_to_effectiveness", True)
+        robust = tuning.get("robust_to_effectiveness", True) and tuning.get("cost") is not None
+        over = (f", {tuning['cost']:.3g} over the effectiveness factors" if robust
+                else ", nominal only: no design kept the degraded plant stable")
         lines.append(
-            f"flight tuning for {tuning['predicted']['turbulence']} turbulence (cost {tuning['cost_initial']:.3g} -> "
-            f"{final:.3g}{'' if robust else ', nominal only: no design kept the degraded plant stable'}); "
+            f"flight tuning for {tuning['predicted']['turbulence']} turbulence (nominal cost "
+            f"{tuning['cost_initial']:.3g} -> {tuning.get('cost_nominal', tuning['cost_initial']):.3g}{over}); "
             "predicted RMS: " + ", ".join(f"{k} {v:.3g}" for k, v in rms.get("outputs", {}).items()) + "; inputs "
             + ", ".join(f"{k} {v:.3g} ({rms['input_rates'][k]:.3g}/s)" for k, v in rms.get("inputs", {}).items()))
     return lines

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from ..errors import DesignError, SimulationError
-from ..flight.aircraft import load_aircraft
+from ..flight.aircraft import aircraft_of
 from ..flight.jsbsim_export import SAMPLINGS, safe_property_name, system_xml
 from ..flight.jsbsim_root import aircraft_root
 from ..safe_io import StagedOutputs, cli_number
@@ -18,12 +18,12 @@ __all__ = ["register"]
 def _cmd_export(args: argparse.Namespace) -> int:
     design = load_design(args.design)
     op = design.plant.operating_point
-    aircraft, channel = args.aircraft or op.get("aircraft"), args.channel or op.get("channel")
-    if not aircraft or not channel:
+    channel = args.channel or op.get("channel")
+    if not (args.aircraft or op.get("aircraft")) or not channel:
         raise DesignError(f"{args.design}: the design's triple names no aircraft or channel (it was not linearised "
                           "from a catalogue aircraft): give --aircraft and --channel")
     args.channel = channel
-    ac = load_aircraft(aircraft)
+    ac = aircraft_of(op, args.aircraft, source=str(args.design))
     if args.output.suffix.lower() != ".xml":  # a folder: the system's own file name inside it
         args.output = args.output / f"flightsmc_{safe_property_name(ac.channel(channel).name)}.xml"
     tracked = None

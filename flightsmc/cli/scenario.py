@@ -43,7 +43,7 @@ def _cmd_fly(args: argparse.Namespace) -> int:
                           plant_mismatch=args.plant_mismatch == "ok")
     out = args.out or Path("out") / f"fly-{Path(args.design).stem}"
     summary = fly_design_file(args.design, points=args.point, out=out, config=config, seed=args.seed,
-                              controller=args.controller)
+                              controller=args.controller, aircraft=args.aircraft)
     print(f"wrote {out}/summary.json and one .rrd per point (view: rerun {summary['runs'][0]['rrd']})")
     ended = [r for r in summary["runs"] if not r["stable"]]
     for r in ended:
@@ -89,6 +89,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "line), 1 with --fail-on-departure when a run did not complete, 2 on bad input.")
     p.add_argument("design", help="flightsmc.design/1 JSON file")
     p.add_argument("--point", action="append", help="flight point (repeatable; default: the design point)")
+    p.add_argument("--aircraft", metavar="FILE", help="the aircraft's catalogue file (default: the copy the "
+                   "design carries, or the catalogue's entry of its name when it is the same file)")
     p.add_argument("--fail-on-departure", action="store_true",
                    help="exit 1 when a run departed (bank, pitch) or diverged (alpha, load factor, ground, NaN)")
     p.add_argument("--duration", type=float, default=60.0, help="seconds flown per point (default 60)")

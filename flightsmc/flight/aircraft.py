@@ -80,6 +80,7 @@ parser that enforces it, so that the two cannot drift apart.
 
 from __future__ import annotations
 
+import hashlib
 import os
 import tomllib
 from collections.abc import Iterable, Mapping
@@ -105,7 +106,12 @@ __all__ = [
     "Channel",
     "Aircraft",
     "catalogue",
+    "search_path",
+    "find_aircraft_file",
+    "own_file",
     "load_aircraft",
+    "aircraft_from_text",
+    "aircraft_of",
 ]
 
 STATE_UNITS: dict[str, str] = {
@@ -255,6 +261,18 @@ class Aircraft:
     channels: Mapping[str, Channel]
     flight_points: tuple[FlightPoint, ...]
     envelope: str | None = None
+    text: str = ""
+
+    @property
+    def sha256(self) -> str:
+        """SHA-256 of the TOML text the entry was read from (:attr:`text`)."""
+        return hashlib.sha256(self.text.encode("utf-8")).hexdigest()
+
+    def record(self) -> dict[str, str]:
+        """The copy of this entry a triple carries (``operating_point["aircraft_file"]``): its file name,
+        TOML text and hash, so that a design made from a user's own file flies anywhere
+        (:func:`aircraft_of`)."""
+        return {"name": self.path.name, "sha256": self.sha256, "toml": self.text}
 
     def channel(self, name: str | Channel) -> Channel:
         """The channel called ``name``.
@@ -523,7 +541,7 @@ def _trim(t: _Table | None) -> TrimSpec:
     return spec
 
 
-def parse_aircraft(data: Mapping[str, Any], path: Path) -> Aircraft:
+def parse_aircraft(data: Mapping[str, Any], path: Path, source_text: str = "") -> Aircraft:
     top = _Table(data, "", path)
     top.where = "top level"
     head = top.table("aircraft")
@@ -622,7 +640,7 @@ def parse_aircraft(data: Mapping[str, Any], path: Path) -> Aircraft:
     return Aircraft(name=name, model=model, path=path, description=description, dt_s=dt_s,
                     settle_frames=settle, engine_steady_state=steady, properties=properties,
                     fcs=fcs, spinup=spinup, trim=trim, inputs=inputs, outputs=outputs,
-                    channels=channels, flight_points=tuple(points), envelope=envelope)
+                    channels=channels, flight_points=tuple(points), envelope=envelope, text=source_text)
 
 
 def catalogue(directory: str | Path | None = None) -> list[str]:
@@ -631,39 +649,123 @@ def catalogue(directory: str | Path | None = None) -> list[str]:
     return sorted(p.stem for p in d.glob("*.toml"))
 
 
+def search_path() -> list[Path]:
+    """The folders an aircraft given by name is looked for in, in order: the shipped catalogue
+    (:data:`CATALOGUE_DIR`), then each folder of ``$FLIGHTSMC_AIRCRAFT_PATH`` (separated as ``PATH`` is),
+    which adds a user's own files to it."""
+    extra = [Path(p) for p in os.environ.get("FLIGHTSMC_AIRCRAFT_PATH", "").split(os.pathsep) if p.strip()]
+    return [CATALOGUE_DIR, *extra]
+
+
+def find_aircraft_file(name: str) -> Path | None:
+    """The first ``<name>.toml`` on :func:`search_path`, or None."""
+    for folder in search_path():
+        candidate = folder / f"{name}.toml"
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def own_file(aircraft: Aircraft) -> str:
+    """The entry's file when loading ``aircraft.name`` would not find it (a user's own file off the search
+    path, or one that shadows another of its name), else ``""``."""
+    if not aircraft.path.is_file():
+        return ""
+    found = find_aircraft_file(aircraft.name)
+    same = found is not None and found.resolve() == aircraft.path.resolve()
+    return "" if same else str(aircraft.path.resolve())
+
+
+def _unknown(source: str, path: Path | None = None) -> AircraftError:
+    where = f"no file {path}" if path is not None else "no such file on the search path " + ", ".join(
+        str(p) for p in search_path())
+    return AircraftError(f"unknown aircraft {source!r}: {where}; the catalogue has {catalogue()}. Give the path of "
+                         "its .toml file (--aircraft FILE), or add its folder to FLIGHTSMC_AIRCRAFT_PATH "
+                         "(flightsmc aircraft new MODEL writes one from a JSBSim model)")
+
+
 def load_aircraft(source: str | Path | Aircraft) -> Aircraft:
     """Load and validate a catalogue file, given by path or by name (``"f16"``).
 
     Parameters
     ----------
     source : str or Path or Aircraft
-        A path to a ``.toml`` file, or the name of a file in :data:`CATALOGUE_DIR`.
+        A path to a ``.toml`` file, or the name of a file on :func:`search_path`.
 
     Raises
     ------
     AircraftError
-        If the file does not exist (the message lists the catalogue), is not TOML, or breaks
-        the schema (the message names the file and the key). The JSBSim model itself is only
-        checked when a session is opened (:func:`flightsmc.flight.fdm.new_session`).
+        If the file does not exist (the message lists the catalogue and says how to point at a file), is
+        not TOML, or breaks the schema (the message names the file and the key). The JSBSim model itself
+        is only checked when a session is opened (:func:`flightsmc.flight.fdm.new_session`).
     """
     if isinstance(source, Aircraft):
         return source
     expect(source, (str, os.PathLike), "aircraft", AircraftError,
            hint=f"a catalogue name such as 'f16' or a .toml path; the catalogue has {catalogue()}")
-    path = Path(source)
+    path: Path | None = Path(source)
     if path.suffix != ".toml" and not path.exists():
         plain_name(str(source), "an aircraft given by name (not a .toml path)", AircraftError)
-        path = CATALOGUE_DIR / f"{source}.toml"
+        path = find_aircraft_file(str(source))
+        if path is None:
+            raise _unknown(str(source))
     if not path.is_file():
-        raise AircraftError(
-            f"unknown aircraft {str(source)!r}: no file {path}; the catalogue in {CATALOGUE_DIR} "
-            f"has {catalogue()}"
-        )
+        raise _unknown(str(source), path)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         why = getattr(exc, "strerror", None) or exc
         raise AircraftError(f"{path}: cannot read the aircraft file ({why})") from None
+    return aircraft_from_text(text, path)
+
+
+def aircraft_from_text(text: str, path: Path) -> Aircraft:
+    """Parse and validate catalogue TOML ``text``; ``path`` names it in messages (and is the entry's
+    :attr:`Aircraft.path`).
+
+    Raises
+    ------
+    AircraftError
+        As :func:`load_aircraft`.
+    """
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise AircraftError(f"{path}: not valid TOML ({exc})") from None
-    return parse_aircraft(data, path)
+    return parse_aircraft(data, path, text)
+
+
+def aircraft_of(operating_point: Mapping[str, Any], override: str | Path | Aircraft | None = None, *,
+                source: str = "the design") -> Aircraft:
+    """The aircraft a triple (or a design) was made from: ``override`` when given, else the entry found
+    by its name when it is the same file (same hash) as the copy the triple carries
+    (``operating_point["aircraft_file"]``, :meth:`Aircraft.record`), else that copy, else the entry found
+    by its name.
+
+    Raises
+    ------
+    AircraftError
+        If the operating point names no aircraft, or the aircraft is found neither by name nor as a copy
+        (the message says how to point at a file).
+    """
+    if override is not None:
+        return load_aircraft(override)
+    name = operating_point.get("aircraft")
+    if not isinstance(name, str) or not name:
+        raise AircraftError(f"{source}: its triple names no aircraft (operating_point.aircraft): it was not "
+                            "linearised from a catalogue aircraft; give --aircraft FILE")
+    plain_name(name, f"{source}: operating_point.aircraft", AircraftError)  # a name, never a path
+    copy = operating_point.get("aircraft_file")
+    found = find_aircraft_file(name)
+    if isinstance(copy, Mapping) and isinstance(copy.get("toml"), str):
+        if found is not None:
+            entry = load_aircraft(found)
+            if entry.sha256 == copy.get("sha256"):
+                return entry
+        file_name = plain_name(str(copy.get("name", f"{name}.toml")), f"{source}: aircraft_file.name", AircraftError)
+        label = Path(f"{source}'s copy of {file_name}")
+        entry = aircraft_from_text(copy["toml"], label)
+        if entry.name != name:
+            raise AircraftError(f"{source}: its copy of the aircraft file is of {entry.name!r}, not {name!r}")
+        return entry
+    return load_aircraft(name)

@@ -302,7 +302,7 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
     """
     check_flight_arguments(design, trim_point, config)
     cfg = config or FlightConfig()
-    ac = load_aircraft(aircraft if aircraft is not None else trim_point.aircraft)
+    ac = load_aircraft(aircraft) if aircraft is not None else trim_point.aircraft_entry()
     triple = flown_plant(design)
     setup = prepare_flight(design, trim_point, cfg, ac, ideal_model)
     frames, T, n_steps = setup.frames, setup.T, setup.n_steps

@@ -496,7 +496,7 @@ def trimmed_session(trim_point: TrimPoint, *, aircraft: str | Aircraft | None = 
     systems : mapping of str to str, optional
         ``<system>`` XML to load with the model (see :func:`new_session`).
     """
-    ac = load_aircraft(aircraft if aircraft is not None else trim_point.aircraft)
+    ac = load_aircraft(aircraft) if aircraft is not None else trim_point.aircraft_entry()
     base = set(ac.properties) | set(ac.fcs_properties(trim_point.fcs))
     extra = {k: v for k, v in trim_point.properties.items() if k not in base}
     session = new_session(ac, fcs=trim_point.fcs, dt_s=trim_point.dt_s, extra_properties=extra, systems=systems)

@@ -121,7 +121,7 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
     """
     check_flight_arguments(design, trim_point, config)
     cfg = config or FlightConfig()
-    ac = load_aircraft(aircraft if aircraft is not None else trim_point.aircraft)
+    ac = load_aircraft(aircraft) if aircraft is not None else trim_point.aircraft_entry()
     triple = design.plant
     if reference not in ("host", "xml"):
         raise SimulationError(f"reference must be 'host' or 'xml', got {reference!r}")

@@ -259,6 +259,7 @@ def operating_point(trim_point: TrimPoint, aircraft: Aircraft, channel: Channel)
     coords = _coordinates(trim_point.state)
     return {
         "aircraft": aircraft.name,
+        "aircraft_file": aircraft.record(),  # the entry itself: the design flies anywhere (aircraft_of)
         "model": aircraft.model,
         "channel": channel.name,
         "flight_point": trim_point.flight_point.label,
@@ -349,7 +350,7 @@ def linearise(
         Non-smooth model at the point, or a session whose FCS choice differs from the trim's.
     """
     expect(trim_point, TrimPoint, "trim_point", LinearisationError, hint="trim one with flightsmc.trim")
-    ac = load_aircraft(aircraft if aircraft is not None else trim_point.aircraft)
+    ac = load_aircraft(aircraft) if aircraft is not None else trim_point.aircraft_entry()
     ch = ac.channel(channel)
     if ch.fcs is not None and ch.fcs != trim_point.fcs:
         raise LinearisationError(

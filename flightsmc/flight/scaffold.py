@@ -35,7 +35,6 @@ import contextlib
 import itertools
 import math
 import re
-import tomllib
 import xml.etree.ElementTree as ET
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -586,9 +585,9 @@ def draft_text(facts: ModelFacts, *, name: str | None = None, points: Sequence[s
 # Trims and the thrust slope (JSBSim)
 # --------------------------------------------------------------------------------------------
 def _draft_aircraft(text: str, name: str):  # -> Aircraft (imported lazily: aircraft -> fdm -> jsbsim)
-    from .aircraft import parse_aircraft
+    from .aircraft import aircraft_from_text
 
-    return parse_aircraft(tomllib.loads(text), Path(f"<draft of {name}>"))
+    return aircraft_from_text(text, Path(f"<draft of {name}>"))
 
 
 def _grid(session, kind: str) -> tuple[list[float], tuple[float, ...]]:

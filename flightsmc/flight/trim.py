@@ -35,7 +35,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ..errors import FlightPointError, TrimError
-from .aircraft import Aircraft
+from .aircraft import Aircraft, load_aircraft, own_file
 from .fdm import Session, captured_output, control_properties, new_session
 from .flightpoint import FlightPoint, parse_flight_point
 
@@ -62,6 +62,10 @@ class TrimPoint:
     ----------
     aircraft : str
         Catalogue name (``"f16"``).
+    aircraft_path : str
+        The aircraft file, when it was given as a file that is not found by its name
+        (:func:`~flightsmc.flight.aircraft.find_aircraft_file`): a user's own, so that the linearisation
+        and the flight from this point load that file (:meth:`aircraft_entry`); ``""`` otherwise.
     model : str
         JSBSim model name.
     flight_point : FlightPoint
@@ -103,6 +107,11 @@ class TrimPoint:
     method: str
     conditions: Mapping[str, float] = field(default_factory=dict)
     wall_time_s: float = 0.0
+    aircraft_path: str = ""
+
+    def aircraft_entry(self) -> Aircraft:
+        """The catalogue entry this point was trimmed with: :attr:`aircraft_path`, else by name."""
+        return load_aircraft(self.aircraft_path or self.aircraft)
 
     @property
     def max_residual(self) -> float:
@@ -128,6 +137,7 @@ class TrimPoint:
             "method": self.method,
             "conditions": dict(self.conditions),
             "wall_time_s": self.wall_time_s,
+            **({"aircraft_path": self.aircraft_path} if self.aircraft_path else {}),
         }
 
 
@@ -224,6 +234,7 @@ def trim_in_session(session: Session, point: str | FlightPoint, *, method: str |
     controls = {p: session.get(p) for p in control_properties(ac)}
     return TrimPoint(
         aircraft=ac.name,
+        aircraft_path=own_file(ac),
         model=ac.model,
         flight_point=fp,
         fcs=session.fcs,
@@ -317,9 +328,12 @@ def _least_squares(session: Session, fp: FlightPoint, vt: float, tol: float, *,
         z0 = [s.get(c.guess_property) if c.guess_property else c.guess for c in controls]
         z0 += [theta0, 0.0]
     z0 = np.clip(np.array(z0, dtype=float), lo + 1e-9 * (hi - lo), hi - 1e-9 * (hi - lo))
-    with captured_output():
-        sol = least_squares(residual, z0, bounds=(lo, hi), x_scale=0.1, xtol=1e-14, ftol=1e-14,
-                            gtol=1e-14, max_nfev=400)
+    try:
+        with captured_output():
+            sol = least_squares(residual, z0, bounds=(lo, hi), x_scale=0.1, xtol=1e-14, ftol=1e-14,
+                                gtol=1e-14, max_nfev=400)
+    except ValueError as exc:  # SciPy's "Residuals are not finite": the model returned NaN accelerations
+        return False, f"the least-squares trim stopped: the model's accelerations are not finite ({exc})"[:200]
     apply(sol.x)
     worst = _worst(_measure(s))
     if worst <= tol:
@@ -376,5 +390,6 @@ def load_trim_point(data: Mapping[str, Any]) -> TrimPoint:
         controls=dict(data["controls"]), inputs=dict(data["inputs"]), outputs=dict(data["outputs"]),
         residuals=dict(data["residuals"]), method=data["method"],
         conditions=dict(data.get("conditions", {})), wall_time_s=float(data.get("wall_time_s", 0.0)),
+        aircraft_path=str(data.get("aircraft_path", "")),
     )
 
