@@ -228,13 +228,15 @@ def check_distinct_points(points: Sequence[Any], option: str = "--point") -> Non
 
 
 def fly_points(design: SMCDesign, ac: Any, trims: Sequence[Any], base: FlightConfig, *, out: Path, name: str,
-               seed: int = 0, controller: str = "python", say: Any = None) -> list[dict[str, Any]]:
+               seed: int = 0, controller: str = "python", say: Any = None,
+               others: Sequence[SMCDesign] = ()) -> list[dict[str, Any]]:
     """Fly ``design`` from each trim point of ``trims`` with ``base`` (its turbulence seeded ``seed`` + i at
     the i-th point) and write ``<point>.rrd`` and ``<point>.metrics.json`` into ``out``; returns the rows.
     Each run's recording, metrics and row give the seed it flew with (``seed`` + i).
 
     ``controller="jsbsim-xml"`` flies the design exported as a JSBSim system
-    (:func:`~flightsmc.flight.jsbsim_runner.fly_jsbsim_xml`) instead of the Python law.
+    (:func:`~flightsmc.flight.jsbsim_runner.fly_jsbsim_xml`) instead of the Python law; ``others`` are flown
+    beside it on their own inputs (the rest held unless ``base.free_axes``; the row's ``other_axes`` says how).
 
     Raises
     ------
@@ -255,7 +257,7 @@ def fly_points(design: SMCDesign, ac: Any, trims: Sequence[Any], base: FlightCon
         turb = None if base.turbulence is None else replace(base.turbulence, seed=run_seed)
         cfg = replace(base, turbulence=turb)
         t1 = time.perf_counter()
-        run = flyer(design, tp, cfg, aircraft=ac)
+        run = flyer(design, tp, cfg, aircraft=ac, others=others)
         wall = time.perf_counter() - t1
         stem = stem_of(tp.flight_point.label)
         design_point = design.triple.operating_point.get("flight_point")
@@ -270,7 +272,8 @@ def fly_points(design: SMCDesign, ac: Any, trims: Sequence[Any], base: FlightCon
                                        "method": design.method, "seed": run_seed, "wall_time_s": wall,
                                        "rrd": str(rrd)}
         write_json(out / f"{stem}.metrics.json", metrics, "metrics file")
-        rows.append(run_summary_row(run, rrd) | {"seed": run_seed})
+        rows.append(run_summary_row(run, rrd) | {"seed": run_seed,
+                                                 "other_axes": run.metrics.get("other_axes", {}).get("note")})
         flown = float(run.t[-1]) if run.t.size else 0.0
         say(f"[{name}] flew {tp.flight_point.label}: {run.end_reason} ({wall:.1f} s wall for {flown:.0f} s)")
     return rows
@@ -487,10 +490,12 @@ def parse_assignments(text: str | None, option: str) -> dict[str, float]:
 
 def fly_design_file(path: str | Path, *, points: Sequence[str] | None, out: Path, config: FlightConfig,
                     seed: int = 0, controller: str = "python", quiet: bool = False,
-                    aircraft: str | Path | None = None) -> dict[str, Any]:
+                    aircraft: str | Path | None = None, others: Sequence[str | Path] = ()) -> dict[str, Any]:
     """Fly a ``design.json`` at flight points of its own aircraft and channel (from its triple's
     ``operating_point``: the aircraft file it carries, :func:`~flightsmc.flight.aircraft.aircraft_of`, or
-    ``aircraft`` when given); write ``out/summary.json`` and per point a recording and a metrics JSON.
+    ``aircraft`` when given), with the design files ``others`` of its other channels flown at once
+    (:func:`~flightsmc.flight.closed_loop.fly`); write ``out/summary.json`` and per point a recording and
+    a metrics JSON.
 
     Raises
     ------
@@ -516,6 +521,13 @@ def fly_design_file(path: str | Path, *, points: Sequence[str] | None, out: Path
     hz = design.controller_hz if config.controller_hz is None else config.controller_hz
     frames = controller_frames(hz, ac.dt_s, SimulationError, option="--controller-hz")
     check_flown_rate(design, 1.0 / (frames * ac.dt_s), mismatch_ok=config.plant_mismatch)  # before any output
+    beside = [load_design(p) for p in others]
+    for p, other in zip(others, beside, strict=True):
+        other_op = other.triple.operating_point
+        if other_op.get("aircraft") != ac.name:
+            raise SimulationError(f"{p}: a design of {other_op.get('aircraft')!r}, flown beside one of {ac.name!r}")
+        ac.check_fits(other.plant, other_op.get("channel"), SimulationError)
+        check_flown_rate(other, 1.0 / (frames * ac.dt_s), mismatch_ok=config.plant_mismatch)
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
     with output_folder(out) as out:
         name = Path(path).stem
@@ -523,7 +535,9 @@ def fly_design_file(path: str | Path, *, points: Sequence[str] | None, out: Path
             f"{op.get('flight_point')}) at {len(wanted)} point(s), {config.duration_s:g} s each, controller "
             f"{controller} at {1.0 / (frames * ac.dt_s):g} Hz")
         trims = [trim(ac, p) for p in wanted]
-        rows = fly_points(design, ac, trims, config, out=out, name=name, seed=seed, controller=controller, say=say)
+        rows = fly_points(design, ac, trims, config, out=out, name=name, seed=seed, controller=controller, say=say,
+                          others=beside)
+        say(f"[fly] other axes: {rows[0]['other_axes']}")
         summary = {"design": str(path), "aircraft": ac.name, "channel": op["channel"],
                    "design_point": op.get("flight_point"), "method": design.method, "seed": seed,
                    "controller": controller, "unmet_requirements": unmet(design.robustness), "runs": rows}

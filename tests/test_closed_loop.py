@@ -266,9 +266,10 @@ def test_command_values_match_value_at_every_time():
 
 @pytest.mark.slow
 def test_the_f16_spiral_at_mach_0p8_is_a_departure_the_cli_reports(tmp_path, capsys):
-    """A longitudinal design at M0.80/30000 ft (the CLI's defaults) flown in light turbulence: the unstable spiral
-    mode rolls the F-16 past 90° of bank with α and n_z in range. The row says departed, not stable, its bank peak
-    beyond the limit; ``fly`` prints the reason and, with ``--fail-on-departure``, exits 1."""
+    """A longitudinal design at M0.80/30000 ft (the CLI's defaults) flown in light turbulence with the lateral axis
+    left to the airframe (``--free-axes``): the unstable spiral mode rolls the F-16 past 90° of bank with α and n_z
+    in range. The row says departed, not stable, its bank peak beyond the limit; ``fly`` prints the reason and,
+    with ``--fail-on-departure``, exits 1. With the default hold on the lateral axis the same flight completes."""
     from flightsmc.cli import main
 
     t, d, out = tmp_path / "t.json", tmp_path / "d.json", tmp_path / "out"
@@ -277,8 +278,14 @@ def test_the_f16_spiral_at_mach_0p8_is_a_departure_the_cli_reports(tmp_path, cap
     assert main(["design", str(t), "-o", str(d)]) == 0
     capsys.readouterr()
     status = main(["fly", str(d), "--turbulence", "light", "--duration", "60", "--out", str(out),
-                   "--fail-on-departure"])
+                   "--fail-on-departure", "--free-axes"])
     row, = json.loads((out / "summary.json").read_text())["runs"]
     assert status == 1 and not row["stable"] and row["end_reason"].startswith("departed: bank"), row["end_reason"]
     assert row["flight_peaks"]["phi_deg"] > 90.0 and row["flight_peaks"]["alpha_deg"] < 20.0
     assert f"{row['flight_point']}: departed: bank" in capsys.readouterr().out
+    held = tmp_path / "held"
+    assert main(["fly", str(d), "--turbulence", "light", "--duration", "60", "--out", str(held),
+                 "--fail-on-departure"]) == 0
+    row, = json.loads((held / "summary.json").read_text())["runs"]
+    assert row["stable"] and row["flight_peaks"]["phi_deg"] < 10.0, row
+    assert "held by the LQG regulator of channel 'lateral_full'" in row["other_axes"]

@@ -40,10 +40,10 @@ def _cmd_fly(args: argparse.Namespace) -> int:
                           actuator_gain=parse_assignments(args.actuator_gain, "--actuator-gain"),
                           actuator_tau_s=lags, cg_shift_in=args.cg_shift_in, mass_delta_lbs=args.mass_delta_lbs,
                           backlash_compensation=args.backlash_compensation,
-                          plant_mismatch=args.plant_mismatch == "ok")
+                          plant_mismatch=args.plant_mismatch == "ok", free_axes=args.free_axes)
     out = args.out or Path("out") / f"fly-{Path(args.design).stem}"
     summary = fly_design_file(args.design, points=args.point, out=out, config=config, seed=args.seed,
-                              controller=args.controller, aircraft=args.aircraft)
+                              controller=args.controller, aircraft=args.aircraft, others=args.others)
     print(f"wrote {out}/summary.json and one .rrd per point (view: rerun {summary['runs'][0]['rrd']})")
     ended = [r for r in summary["runs"] if not r["stable"]]
     for r in ended:
@@ -88,6 +88,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                                    "Exits 0 when the runs were flown (a departed or diverged run is a row and a "
                                    "line), 1 with --fail-on-departure when a run did not complete, 2 on bad input.")
     p.add_argument("design", help="flightsmc.design/1 JSON file")
+    p.add_argument("others", nargs="*", metavar="DESIGN",
+                   help="designs of the aircraft's other channels, flown at once, each on its own inputs (e.g. "
+                        "the lateral SMC beside the longitudinal one)")
+    p.add_argument("--free-axes", dest="free_axes", action="store_true",
+                   help="leave the inputs no design flies at trim (default: held by the LQG regulator of their "
+                        "channel, linearised at each point: wings level, pitch attitude and airspeed)")
     p.add_argument("--point", action="append", help="flight point (repeatable; default: the design point)")
     p.add_argument("--aircraft", metavar="FILE", help="the aircraft's catalogue file (default: the copy the "
                    "design carries, or the catalogue's entry of its name when it is the same file)")

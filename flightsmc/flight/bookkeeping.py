@@ -144,6 +144,7 @@ class RunBook:
         #: The :data:`RECORDED_FLIGHT_DATA` of the frame that ended a departed or diverged run (not a recorded step,
         #: but part of its peaks).
         self.ending_frame: list[float] | None = None
+        self.other_axes: Mapping[str, Any] | None = None  # what flew the inputs no design flies (flight.axes)
         self.steps_flown = 0
         self.reached = False
         self._u0, self._lo, self._hi = self.u0.tolist(), self.lo.tolist(), self.hi.tolist()
@@ -227,6 +228,8 @@ class RunBook:
             "alpha_deg": _peak(peak["alpha_deg"]), "nz_g": _peak(peak["nz_g"])}
         metrics["tracked"] = list(self.tracked)
         metrics["controller_hz"] = 1.0 / self.T
+        if self.other_axes is not None:
+            metrics["other_axes"] = dict(self.other_axes)
         return FlightRun(t=t, y=y, y_ideal=y_m, u=u, u_demand=demand, s=S, flight=flight, position_ft=pos,
                          quaternion_xyzw=quat, outputs=triple.outputs, inputs=triple.inputs, limits=lims,
                          delta=delta, events=tuple(events), end_reason=end_reason, metrics=metrics,

@@ -32,6 +32,7 @@ from ..sampled import check_design
 from ..smc.laws import Controller
 from ..smcdesign import SMCDesign
 from .aircraft import Aircraft, load_aircraft
+from .axes import SideLaw, other_axes
 from .backlash import BacklashInverse
 from .bookkeeping import FLIGHT_PROPERTIES, RECORDED_FLIGHT_DATA, FlightRun, RunBook, euler_to_quaternion
 from .config import TURBULENCE_PRESETS, Command, FlightConfig, FlightSetup, Gust, Turbulence, check_runs_once
@@ -277,7 +278,7 @@ def apply_flight_settings(session: Session, trim_point: TrimPoint, cfg: FlightCo
 
 def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = None, *,
         aircraft: str | Aircraft | None = None, ideal_model: IdealModel | None = None,
-        session: Session | None = None) -> FlightRun:
+        session: Session | None = None, others: Sequence[SMCDesign] = ()) -> FlightRun:
     """Fly ``design`` on the nonlinear JSBSim model from ``trim_point``.
 
     Parameters
@@ -294,6 +295,10 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
         design's triple, Bryson-weighted by the inputs' ranges).
     session : Session, optional
         A session already at ``trim_point`` (a fresh :func:`trimmed_session` by default).
+    others : sequence of SMCDesign
+        Designs of the aircraft's other channels flown at once, each on its own inputs; the inputs no design
+        flies are held by the default regulator unless ``config.free_axes`` (:mod:`flightsmc.flight.axes`;
+        ``metrics["other_axes"]`` says what flew them).
 
     Raises
     ------
@@ -314,8 +319,10 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
     check_signal_maps(cfg, triple)
     cf_spec = dict(design.info.get("complementary") or {}) if cfg.complementary is None else dict(cfg.complementary)
     filters = [ComplementaryAirspeed.for_output(triple, ac, name, w, T) for name, w in cf_spec.items()]
+    axes, axes_note = other_axes(design, trim_point, ac, 1.0 / T, others=others, free_axes=cfg.free_axes)
     s = session if session is not None else trimmed_session(trim_point, aircraft=ac)
     apply_flight_settings(s, trim_point, cfg)
+    side = [SideLaw(a, trim_point, ac, T, s) for a in axes]
     noise_sd = [float(cfg.sensor_noise.get(n, 0.0)) for n in triple.outputs]
     bias = [float(cfg.sensor_bias.get(n, 0.0)) for n in triple.outputs]
     noisy = any(noise_sd) or any(bias)
@@ -411,12 +418,15 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
         for setters, value in zip(input_setters, applied, strict=True):
             for set_value in setters:
                 set_value(value)
+        for law in side:
+            law.step()
         previous_command = command
         if t >= gust_at:
             gust_at = math.inf
             book.events.append(switch_gust_on(s, cfg.gust, t))
         for _ in range(frames):
             run_fdm()
+    book.other_axes = {"note": axes_note, "laws": [law.report() for law in side]}
     return book.flight_run()
 
 

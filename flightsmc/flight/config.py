@@ -243,6 +243,9 @@ class FlightConfig:
     plant_mismatch : bool
         Fly a design on another aircraft than the one its triple was linearised from (a robustness study); by
         default such a flight is refused.
+    free_axes : bool
+        Leave the inputs no design flies at trim (a bare-airframe study). By default they are held by the
+        product's LQG regulator on their channel, linearised at the trim point (:mod:`flightsmc.flight.axes`).
     backlash_compensation : bool
         Command each input with a catalogue ``backlash`` through its inverse
         (:class:`~flightsmc.flight.backlash.BacklashInverse`), so that its surface goes where the law
@@ -276,6 +279,7 @@ class FlightConfig:
     complementary: Mapping[str, float] | None = None
     backlash_compensation: bool = True
     plant_mismatch: bool = False
+    free_axes: bool = False
 
     def __post_init__(self) -> None:
         from ..defaults import MAX_DURATION_S
@@ -290,7 +294,7 @@ class FlightConfig:
                      "actuator_gain"):
             expect(getattr(self, name), Mapping, name, SimulationError, hint="a mapping of name to number")
         expect(self.complementary, (Mapping, type(None)), "complementary", SimulationError)
-        for name in ("anti_windup", "backlash_compensation", "plant_mismatch"):
+        for name in ("anti_windup", "backlash_compensation", "plant_mismatch", "free_axes"):
             expect(getattr(self, name), bool, name, SimulationError)
         number(self.duration_s, "duration_s", SimulationError, lo=0.0, hi=MAX_DURATION_S, lo_open=True)
         if self.controller_hz is not None:

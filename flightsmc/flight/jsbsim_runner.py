@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -25,6 +26,7 @@ from ..errors import SimulationError
 from ..ideal_model import IdealModel
 from ..smcdesign import SMCDesign
 from .aircraft import Aircraft, load_aircraft
+from .axes import SideLaw, other_axes
 from .bookkeeping import FLIGHT_PROPERTIES, RECORDED_FLIGHT_DATA, FlightRun, RunBook
 from .closed_loop import (
     apply_flight_settings,
@@ -96,7 +98,7 @@ def _compile(getters: list, setters: list, run: Any, frames: int) -> tuple[Any, 
 def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = None, *,
                    aircraft: str | Aircraft | None = None, ideal_model: IdealModel | None = None,
                    session: Session | None = None, system: ExportedSystem | None = None,
-                   reference: str = "host") -> FlightRun:
+                   reference: str = "host", others: Sequence[SMCDesign] = ()) -> FlightRun:
     """Fly ``design`` from ``trim_point`` with the law running inside JSBSim as an exported system.
 
     Parameters and result as :func:`~flightsmc.flight.closed_loop.fly`, plus:
@@ -105,6 +107,9 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
         A session from :func:`xml_session` for ``system`` (built here by default).
     system : ExportedSystem, optional
         The exported system (by default exported here about ``trim_point``).
+    others : sequence of SMCDesign
+        As :func:`~flightsmc.flight.closed_loop.fly`'s: they, and the default hold, run in Python beside the
+        exported law.
     reference : {"host", "xml"}
         Where the ideal model runs. ``"host"`` (default): its trajectory is computed up front, as
         the Python runner does (it does not see the plant), and written to ``P/target/*`` and
@@ -162,8 +167,10 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
                               f"{1.0 / setup.T:g} Hz at dt = {dt:g} s")
     n_steps, R, Y_m, U_ff = setup.n_steps, setup.R, setup.Y_m, setup.U_ff
 
+    axes, axes_note = other_axes(design, trim_point, ac, 1.0 / setup.T, others=others, free_axes=cfg.free_axes)
     s = session if session is not None else xml_session(trim_point, system, aircraft=ac)
     apply_flight_settings(s, trim_point, cfg)
+    side = [SideLaw(a, trim_point, ac, setup.T, s) for a in axes]  # Python laws beside the exported one
     for prop, value in zip(system.props["u0"] + system.props["y0"], np.concatenate([u0, y0]), strict=True):
         s.set(prop, value)
     for prop, value in zip(system.props["base"] + system.props["target"], np.concatenate([u0, y0]), strict=True):
@@ -205,6 +212,9 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
     t0, c0 = time.perf_counter(), time.process_time()
     for k in range(n_steps + 1):
         n_frames = 1 if k == n_steps else frames  # the law runs in the first frame; the last step needs no more
+        if k < n_steps:
+            for law in side:
+                law.step()
         if k % every:
             # An unrecorded period: the law runs inside JSBSim; Python writes the reference only
             # when it changed, and reads the law's outputs after the frames.
@@ -250,6 +260,7 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
     y_dev = np.array([ac.outputs[n].scale for n in triple.outputs]) * measured_all[:, i_out] - y0
     for j, k in enumerate(recorded_steps):
         book.sample(k * T, k, y_dev[j], command_all[k], demand_all[k], s_all[k], measured_all[j, i_rec])
+    book.other_axes = {"note": axes_note, "laws": [law.report() for law in side]}
     run = book.flight_run()
     run.metrics["controller"] = "jsbsim-xml"
     run.metrics["loop_wall_s"] = loop_wall
