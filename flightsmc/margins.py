@@ -40,6 +40,7 @@ from .sampled import SampledLoop, SampledRequirement, design_loop, requirement_f
 from .triple import DesignTriple
 
 __all__ = [
+    "rms_shortfalls",
     "elementwise_margin",
     "elementwise_sensitivity",
     "worst_direction_abscissa",
@@ -332,6 +333,24 @@ def unmet(robustness: Mapping[str, Any]) -> list[str]:
     """What of MIL-F-9490D's 6 dB / 45° (each loop, and all at once) and the 0.5–1.5 per-actuator
     effectiveness a design's ``robustness`` does not meet, one phrase each (:func:`requirement_table`)."""
     return [row["text"] for row in requirement_table(robustness) if not row["met"]]
+
+
+def rms_shortfalls(info: Mapping[str, Any]) -> list[str]:
+    """The outputs whose RMS the flight tuning predicts above its acceptable RMS (``info["flight_tuning"]``:
+    ``predicted.rms.outputs`` against ``predicted.scales.outputs``, the ``output_scale`` stated or its default),
+    one phrase each; empty for a design without flight tuning. A prediction of the linear sampled loop in the
+    tuning's turbulence, reported beside the hard requirements (:func:`unmet`), not refused: the flight is the
+    verdict."""
+    predicted = (info.get("flight_tuning") or {}).get("predicted") or {}
+    rms = (predicted.get("rms") or {}).get("outputs") or {}
+    acceptable = (predicted.get("scales") or {}).get("outputs") or {}
+    turbulence = predicted.get("turbulence", "its")
+    out = []
+    for name, value in rms.items():
+        bound = acceptable.get(name)
+        if isinstance(bound, (int, float)) and math.isfinite(bound) and value > bound:
+            out.append(f"{name}: predicted RMS {value:.3g} in {turbulence} turbulence > acceptable {bound:.3g}")
+    return out
 
 
 def elementwise_sensitivity(A: np.ndarray, B: np.ndarray, Acl: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:

@@ -26,7 +26,7 @@ from .errors import DesignError, FlightSmcError, SimulationError
 from .flight.closed_loop import Command, FlightConfig, FlightRun, Turbulence, check_flown_rate, fly
 from .flight.config import MAX_SEED
 from .formatting import format_complex
-from .margins import unmet
+from .margins import rms_shortfalls, unmet
 from .record import write_recording
 from .safe_io import cli_number, controller_frames, plain_name, strict_float, write_json
 from .smcdesign import SMCDesign
@@ -263,7 +263,8 @@ def fly_points(design: SMCDesign, ac: Any, trims: Sequence[Any], base: FlightCon
         design_point = design.triple.operating_point.get("flight_point")
         info = {"scenario": name, "aircraft": ac.name, "channel": design.triple.operating_point.get("channel"),
                 "design_point": design_point, "method": design.method, "seed": run_seed, "controller": controller,
-                "unmet_requirements": "; ".join(unmet(design.robustness)) or None}
+                "unmet_requirements": "; ".join(unmet(design.robustness)) or None,
+                "other_axes": run.metrics.get("other_axes", {}).get("note")}
         where = "" if controller == "python" else f" · {controller}"
         title = f"{name} · {ac.name} · {design.method}{where} · {tp.flight_point.label}"
         rrd = write_recording(out / f"{stem}.rrd", run.record(title, info),
@@ -359,7 +360,8 @@ def run_scenario(spec: ScenarioSpec, *, out: Path, duration_s: float | None = No
                           say=say)
         summary = {"scenario": spec.name, "aircraft": ac.name, "channel": spec.channel,
                    "design_point": spec.design_point, "method": design.method, "seed": seed,
-                   "unmet_requirements": unmet(design.robustness), "runs": rows}
+                   "unmet_requirements": unmet(design.robustness),
+                   "predicted_above_acceptable_rms": rms_shortfalls(design.info), "runs": rows}
         write_json(out / "summary.json", summary, "summary file")
         if not quiet:
             print_table(summary)
@@ -417,6 +419,9 @@ def print_table(summary: Mapping[str, Any]) -> None:
         print(line)
     if summary.get("unmet_requirements"):
         print("the design is below its requirements: " + "; ".join(summary["unmet_requirements"]))
+    if summary.get("predicted_above_acceptable_rms"):
+        print("its flight tuning predicts more than the acceptable RMS: "
+              + "; ".join(summary["predicted_above_acceptable_rms"]))
 
 
 def scenario_main(spec: ScenarioSpec, doc: str, argv: Sequence[str] | None = None) -> int:
@@ -540,7 +545,8 @@ def fly_design_file(path: str | Path, *, points: Sequence[str] | None, out: Path
         say(f"[fly] other axes: {rows[0]['other_axes']}")
         summary = {"design": str(path), "aircraft": ac.name, "channel": op["channel"],
                    "design_point": op.get("flight_point"), "method": design.method, "seed": seed,
-                   "controller": controller, "unmet_requirements": unmet(design.robustness), "runs": rows}
+                   "controller": controller, "unmet_requirements": unmet(design.robustness),
+                   "predicted_above_acceptable_rms": rms_shortfalls(design.info), "runs": rows}
         write_json(out / "summary.json", summary, "summary file")
         if not quiet:
             print_table(summary)

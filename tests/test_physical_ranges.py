@@ -203,3 +203,17 @@ def test_an_exported_law_stays_out_of_jsbsims_own_properties():
     from flightsmc.flight.jsbsim_export import JSBSIM_NAMESPACES
 
     assert {"fcs", "velocities", "attitude", "propulsion"} <= JSBSIM_NAMESPACES
+
+
+def test_a_design_whose_tuning_predicts_more_than_the_acceptable_rms_says_so():
+    """The c172x longitudinal scenario's tuning predicted theta RMS 0.0196 rad against its acceptable 0.0125 and
+    said nothing; the shortfall is a line of the design report and of every summary."""
+    from flightsmc.margins import rms_shortfalls
+
+    info = {"flight_tuning": {"predicted": {
+        "turbulence": "light", "rms": {"outputs": {"q": 0.0123, "V": 3.98, "theta": 0.0196}},
+        "scales": {"outputs": {"q": 0.0125, "V": 4.5, "theta": 0.0125}}}}}
+    assert rms_shortfalls(info) == ["theta: predicted RMS 0.0196 in light turbulence > acceptable 0.0125"]
+    assert rms_shortfalls({}) == []
+    no_bound = {"flight_tuning": {"predicted": {"rms": {"outputs": {"x_i": 9.0}}, "scales": {"outputs": {}}}}}
+    assert rms_shortfalls(no_bound) == []  # an integral the tuning does not score

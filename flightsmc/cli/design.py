@@ -87,6 +87,8 @@ def _cmd_design(args: argparse.Namespace) -> int:
 
 def design_report(design) -> list[str]:
     """What ``flightsmc design`` prints of a design: method, sliding poles, robustness, margins, tuning."""
+    from ..margins import rms_shortfalls
+
     lines = [f"method: {design.method} - {design.info.get('reason', '')}"]
     if design.info.get("integral"):
         lines.append(f"integral action on {', '.join(design.info['integral'])} (designed on the augmented triple: "
@@ -116,6 +118,9 @@ def design_report(design) -> list[str]:
             f"{tuning['cost_initial']:.3g} -> {tuning.get('cost_nominal', tuning['cost_initial']):.3g}{over}); "
             "predicted RMS: " + ", ".join(f"{k} {v:.3g}" for k, v in rms.get("outputs", {}).items()) + "; inputs "
             + ", ".join(f"{k} {v:.3g} ({rms['input_rates'][k]:.3g}/s)" for k, v in rms.get("inputs", {}).items()))
+        short = rms_shortfalls(design.info)
+        lines.append("  acceptable RMS (--output-scale or its default): "
+                     + ("met as predicted" if not short else "not met - " + "; ".join(short)))
     return lines
 
 
