@@ -206,14 +206,50 @@ def test_a_rolled_over_longitudinal_flight_is_departed_and_its_peaks_hold_the_la
 
 def test_departure_reasons_name_the_limit_crossed():
     from flightsmc.flight.closed_loop import departure_reason
+    from flightsmc.flight.envelope import Envelope
 
-    cfg = FlightConfig(bank_limit_deg=60.0, pitch_limits_deg=(-30.0, 45.0))
-    inside = {"nan": False, "alpha": 5.0, "nz": 1.0, "agl": 5000.0, "phi": np.radians(59.0), "theta": np.radians(44.0)}
-    assert departure_reason(cfg, **inside) is None
-    assert departure_reason(cfg, **inside | {"phi": np.radians(-61.0)}) == "departed: bank -61.0 deg beyond +-60"
-    assert departure_reason(cfg, **inside | {"theta": np.radians(-31.0)}).startswith("departed: pitch -31.0 deg")
-    assert departure_reason(cfg, **inside | {"alpha": 41.0}).startswith("diverged: alpha 41.0")
-    assert departure_reason(cfg, **inside | {"nan": True}) == "diverged: NaN in the outputs"
+    env = Envelope().with_overrides({"bank_limit_deg": 60.0, "pitch_limits_deg": (-30.0, 45.0),
+                                     "speed_limits_fps": (200.0, 1500.0), "altitude_limits_ft": (1000.0, 40000.0)})
+    inside = {"nan": False, "alpha": 5.0, "nz": 1.0, "agl": 5000.0, "phi": np.radians(59.0), "theta": np.radians(44.0),
+              "p": np.radians(299.0), "q": 0.0, "r": 0.0, "vt": 600.0, "h": 5000.0}
+    assert departure_reason(env, **inside) is None
+    assert departure_reason(env, **inside | {"phi": np.radians(-61.0)}) == "departed: bank -61.0 deg beyond +-60"
+    assert departure_reason(env, **inside | {"theta": np.radians(-31.0)}).startswith("departed: pitch -31.0 deg")
+    assert departure_reason(env, **inside | {"alpha": 41.0}).startswith("diverged: alpha 41.0")
+    assert departure_reason(env, **inside | {"nan": True}) == "diverged: NaN in the outputs"
+    assert departure_reason(env, **inside | {"r": np.radians(-301.0)}) == "departed: yaw rate -301 deg/s beyond +-300"
+    assert departure_reason(env, **inside | {"vt": 150.0}) == "departed: airspeed 150 ft/s outside (200.0, 1500.0)"
+    assert departure_reason(env, **inside | {"h": 41000.0}).startswith("departed: altitude 41000 ft outside")
+
+
+def test_the_envelope_is_the_aircrafts_unless_the_flight_says_otherwise(tmp_path):
+    """An aircraft file states its own envelope (``[envelope_limits]``); a FlightConfig field overrides it; a bad
+    limit is refused in one line naming the key."""
+    from flightsmc.errors import AircraftError
+    from flightsmc.flight.aircraft import CATALOGUE_DIR, load_aircraft
+
+    text = (CATALOGUE_DIR / "f16.toml").read_text()
+    own = tmp_path / "f16.toml"
+    own.write_text(text + "\n[envelope_limits]\nbank_limit_deg = 45.0\nspeed_limits_fps = [300.0, 1200.0]\n")
+    env = load_aircraft(own).envelope_limits
+    assert env.bank_limit_deg == 45.0 and env.speed_limits_fps == (300.0, 1200.0) and env.nz_limits == (-4.0, 9.5)
+    assert env.with_overrides({"bank_limit_deg": 30.0, "nz_limits": None}).bank_limit_deg == 30.0
+    assert load_aircraft("f16").envelope_limits.bank_limit_deg == 90.0  # the default where the file says nothing
+    own.write_text(text + "\n[envelope_limits]\nbank_limit = 45.0\n")
+    with pytest.raises(AircraftError, match=r"unknown key\(s\) \['bank_limit'\]; the known ones are"):
+        load_aircraft(own)
+    own.write_text(text + "\n[envelope_limits]\nspeed_limits_fps = [300.0, 200.0]\n")
+    with pytest.raises(AircraftError, match=r"speed_limits_fps: expected \(lo, hi\) with lo < hi"):
+        load_aircraft(own)
+
+
+def test_a_tumble_is_a_departure_on_the_body_rate_limit(f16_design):
+    """Started rolling at 1 rad/s (57 deg/s) with a 30 deg/s body-rate limit: the run ends at once on the roll
+    rate, its reason naming it."""
+    tp, design = f16_design
+    run = fly(design, tp, FlightConfig(duration_s=5.0, initial_offset={"p": 1.0}, body_rate_limit_dps=30.0,
+                                       free_axes=True))
+    assert not run.stable and run.end_reason.startswith("departed: roll rate"), run.end_reason
 
 
 def test_bad_input_is_refused_before_flying(f16_design, tmp_path):

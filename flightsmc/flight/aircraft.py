@@ -74,6 +74,11 @@ Schema (``*`` marks required keys)::
     default*        list of flight-point strings (see :mod:`flightsmc.flight.flightpoint`)
     envelope        a default grid string
 
+    [envelope_limits]   optional: where a flight of this aircraft ends as diverged or departed, over the
+                    defaults of :class:`~flightsmc.flight.envelope.Envelope`: alpha_limits_deg, nz_limits
+                    ([lo, hi]), min_agl_ft, bank_limit_deg, pitch_limits_deg, body_rate_limit_dps,
+                    speed_limits_fps, altitude_limits_ft
+
 Over 600 lines for a reason: about a quarter of it is this schema, written once here beside the
 parser that enforces it, so that the two cannot drift apart.
 """
@@ -92,6 +97,7 @@ from ..catalogue import aircraft_dir
 from ..errors import AircraftError, FlightPointError, FlightSmcError
 from ..safe_io import expect, plain_name
 from ..tables import TomlTable
+from .envelope import Envelope, parse_envelope
 from .flightpoint import FlightPoint, parse_flight_point, parse_grid
 
 __all__ = [
@@ -262,6 +268,7 @@ class Aircraft:
     flight_points: tuple[FlightPoint, ...]
     envelope: str | None = None
     text: str = ""
+    envelope_limits: Envelope = field(default_factory=Envelope)
 
     @property
     def sha256(self) -> str:
@@ -586,6 +593,12 @@ def parse_aircraft(data: Mapping[str, Any], path: Path, source_text: str = "") -
         spin_t.done()
 
     trim = _trim(top.table("trim", None))
+    env_t = top.table("envelope_limits", None)
+    limits = Envelope()
+    if env_t is not None:
+        limits = parse_envelope(dict(env_t.data), f"{path}: [envelope_limits]", AircraftError)
+        env_t.used.update(env_t.data)
+        env_t.done()
 
     inputs_t = top.table("inputs")
     inputs = {}
@@ -640,7 +653,8 @@ def parse_aircraft(data: Mapping[str, Any], path: Path, source_text: str = "") -
     return Aircraft(name=name, model=model, path=path, description=description, dt_s=dt_s,
                     settle_frames=settle, engine_steady_state=steady, properties=properties,
                     fcs=fcs, spinup=spinup, trim=trim, inputs=inputs, outputs=outputs,
-                    channels=channels, flight_points=tuple(points), envelope=envelope, text=source_text)
+                    channels=channels, flight_points=tuple(points), envelope=envelope, text=source_text,
+                    envelope_limits=limits)
 
 
 def catalogue(directory: str | Path | None = None) -> list[str]:

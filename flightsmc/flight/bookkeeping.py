@@ -45,6 +45,10 @@ FLIGHT_PROPERTIES = {
     "vn": "velocities/v-north-fps",
     "ve": "velocities/v-east-fps",
     "vd": "velocities/v-down-fps",
+    "p": "velocities/p-rad_sec",
+    "q": "velocities/q-rad_sec",
+    "r": "velocities/r-rad_sec",
+    "h_ft": "position/h-sl-ft",
 }
 
 

@@ -36,6 +36,7 @@ from .axes import SideLaw, other_axes
 from .backlash import BacklashInverse
 from .bookkeeping import FLIGHT_PROPERTIES, RECORDED_FLIGHT_DATA, FlightRun, RunBook, euler_to_quaternion
 from .config import TURBULENCE_PRESETS, Command, FlightConfig, FlightSetup, Gust, Turbulence, check_runs_once
+from .envelope import ENVELOPE_KEYS, Envelope
 from .fdm import Session, trimmed_session
 from .mass import apply_mass_change
 from .trim import TrimPoint
@@ -208,6 +209,7 @@ def prepare_flight(design: SMCDesign, trim_point: TrimPoint, cfg: FlightConfig, 
         hi=np.array([ac.inputs[n].max for n in triple.inputs]),
         rate=np.array([ac.inputs[n].rate_limit for n in triple.inputs]),
         tracked=tracked, model=model, frames=frames, T=T, n_steps=n_steps, R=R, Y_m=Y_m, U_ff=U_ff,
+        envelope=ac.envelope_limits.with_overrides({k: getattr(cfg, k) for k in ENVELOPE_KEYS}),
     )
 
 
@@ -221,23 +223,33 @@ def backlash_inverses(triple: Any, ac: Aircraft, cfg: FlightConfig, u0: np.ndarr
             for j, n in enumerate(triple.inputs) if ac.inputs[n].backlash > 0]
 
 
-def departure_reason(cfg: FlightConfig, *, nan: bool, alpha: float, nz: float, agl: float, phi: float,
-                     theta: float) -> str | None:
-    """Why a run ends at this frame, or None while it is inside its envelope: NaN outputs, α or load factor out
-    of range, ground contact ("diverged: ..."), bank or pitch attitude beyond ``cfg``'s limits ("departed: ...";
-    ``phi``, ``theta`` in rad)."""
+def departure_reason(envelope: Envelope, *, nan: bool, alpha: float, nz: float, agl: float, phi: float,
+                     theta: float, p: float = 0.0, q: float = 0.0, r: float = 0.0, vt: float | None = None,
+                     h: float | None = None) -> str | None:
+    """Why a run ends at this frame, or None while it is inside ``envelope``: NaN outputs, α or load factor out
+    of range, ground contact ("diverged: ..."), bank or pitch attitude, a body rate, the airspeed or the altitude
+    beyond its limits ("departed: ..."; ``phi``, ``theta`` in rad, ``p``, ``q``, ``r`` in rad/s, ``vt`` ft/s,
+    ``h`` ft above sea level)."""
+    e = envelope
     if nan:
         return "diverged: NaN in the outputs"
-    if not cfg.alpha_limits_deg[0] <= alpha <= cfg.alpha_limits_deg[1]:
-        return f"diverged: alpha {alpha:.1f} deg outside {cfg.alpha_limits_deg}"
-    if not cfg.nz_limits[0] <= nz <= cfg.nz_limits[1]:
-        return f"diverged: load factor {nz:.2f} g outside {cfg.nz_limits}"
-    if agl < cfg.min_agl_ft:
+    if not e.alpha_limits_deg[0] <= alpha <= e.alpha_limits_deg[1]:
+        return f"diverged: alpha {alpha:.1f} deg outside {tuple(e.alpha_limits_deg)}"
+    if not e.nz_limits[0] <= nz <= e.nz_limits[1]:
+        return f"diverged: load factor {nz:.2f} g outside {tuple(e.nz_limits)}"
+    if agl < e.min_agl_ft:
         return f"diverged: ground contact (h_agl {agl:.0f} ft)"
-    if abs(math.degrees(phi)) > cfg.bank_limit_deg:
-        return f"departed: bank {math.degrees(phi):.1f} deg beyond +-{cfg.bank_limit_deg:g}"
-    if not cfg.pitch_limits_deg[0] <= math.degrees(theta) <= cfg.pitch_limits_deg[1]:
-        return f"departed: pitch {math.degrees(theta):.1f} deg outside {cfg.pitch_limits_deg}"
+    if abs(math.degrees(phi)) > e.bank_limit_deg:
+        return f"departed: bank {math.degrees(phi):.1f} deg beyond +-{e.bank_limit_deg:g}"
+    if not e.pitch_limits_deg[0] <= math.degrees(theta) <= e.pitch_limits_deg[1]:
+        return f"departed: pitch {math.degrees(theta):.1f} deg outside {tuple(e.pitch_limits_deg)}"
+    for name, rate in (("roll", p), ("pitch", q), ("yaw", r)):
+        if abs(math.degrees(rate)) > e.body_rate_limit_dps:
+            return f"departed: {name} rate {math.degrees(rate):.0f} deg/s beyond +-{e.body_rate_limit_dps:g}"
+    if vt is not None and not e.speed_limits_fps[0] <= vt <= e.speed_limits_fps[1]:
+        return f"departed: airspeed {vt:.0f} ft/s outside {tuple(e.speed_limits_fps)}"
+    if h is not None and not e.altitude_limits_ft[0] <= h <= e.altitude_limits_ft[1]:
+        return f"departed: altitude {h:.0f} ft outside {tuple(e.altitude_limits_ft)}"
     return None
 
 
@@ -342,6 +354,8 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
     input_setters = [[node(p).set_double_value for p in ac.inputs[n].properties] for n in triple.inputs]
     get_alpha, get_nz, get_agl, get_phi, get_theta = (node(FLIGHT_PROPERTIES[k]).get_double_value
                                                       for k in ("alpha_deg", "nz_g", "agl_ft", "phi", "theta"))
+    get_p, get_q, get_r, get_vt, get_h = (node(FLIGHT_PROPERTIES[k]).get_double_value
+                                          for k in ("p", "q", "r", "vt_fps", "h_ft"))
     recorded_getters = [node(FLIGHT_PROPERTIES[k]).get_double_value for k in RECORDED_FLIGHT_DATA]
     ned_velocity_getters = [node(FLIGHT_PROPERTIES[k]).get_double_value for k in ("vn", "ve", "vd")] if filters else []
     i_alpha, i_nz, i_phi, i_theta = (RECORDED_FLIGHT_DATA.index(k) for k in ("alpha_deg", "nz_g", "phi", "theta"))
@@ -359,9 +373,12 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
     lo_list, hi_list, max_move = lo.tolist(), hi.tolist(), (rate * T).tolist()
     y_model, u_feedforward = Y_m.tolist(), U_ff.tolist()
     previous_command = list(u0_list)
-    alpha_lo, alpha_hi = cfg.alpha_limits_deg
-    nz_lo, nz_hi = cfg.nz_limits
-    bank_max, (pitch_lo, pitch_hi) = math.radians(cfg.bank_limit_deg), map(math.radians, cfg.pitch_limits_deg)
+    env = setup.envelope
+    alpha_lo, alpha_hi = env.alpha_limits_deg
+    nz_lo, nz_hi = env.nz_limits
+    bank_max, (pitch_lo, pitch_hi) = math.radians(env.bank_limit_deg), map(math.radians, env.pitch_limits_deg)
+    rate_max = math.radians(env.body_rate_limit_dps)
+    (vt_lo, vt_hi), (h_lo, h_hi) = env.speed_limits_fps, env.altitude_limits_ft
     gust_at = math.inf if cfg.gust is None else cfg.gust.start_s
     for k in range(n_steps + 1):
         t = k * T
@@ -377,9 +394,13 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
         agl = get_agl()
         total = sum(y_dev)
         nan = total != total  # NaN (or inf - inf) in any output
-        if (nan or not alpha_lo <= alpha <= alpha_hi or not nz_lo <= nz <= nz_hi or agl < cfg.min_agl_ft
-                or not -bank_max <= phi <= bank_max or not pitch_lo <= theta <= pitch_hi):
-            book.end_reason = departure_reason(cfg, nan=nan, alpha=alpha, nz=nz, agl=agl, phi=phi, theta=theta)
+        p_rate, q_rate, r_rate, vt, h = get_p(), get_q(), get_r(), get_vt(), get_h()
+        if (nan or not alpha_lo <= alpha <= alpha_hi or not nz_lo <= nz <= nz_hi or agl < env.min_agl_ft
+                or not -bank_max <= phi <= bank_max or not pitch_lo <= theta <= pitch_hi
+                or max(abs(p_rate), abs(q_rate), abs(r_rate)) > rate_max or not vt_lo <= vt <= vt_hi
+                or not h_lo <= h <= h_hi):
+            book.end_reason = departure_reason(env, nan=nan, alpha=alpha, nz=nz, agl=agl, phi=phi, theta=theta,
+                                               p=p_rate, q=q_rate, r=r_rate, vt=vt, h=h)
             book.ending_frame = [g() for g in recorded_getters]
             break
         book.steps_flown = k + 1

@@ -17,6 +17,7 @@ import numpy as np
 
 from ..errors import SimulationError
 from ..safe_io import expect, integer, number, strict_float
+from .envelope import ENVELOPE_KEYS, Envelope, check_envelope_values
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..ideal_model import IdealModel
@@ -199,15 +200,10 @@ class FlightConfig:
         theta, psi`` rad; ``h`` ft), applied at t = 0.
     turbulence : Turbulence, optional
     gust : Gust, optional
-    alpha_limits_deg, nz_limits : (lo, hi)
-        Range outside which the run ends as diverged.
-    bank_limit_deg : float
-        Bank |φ| [deg] beyond which the run ends as departed: a longitudinal law flies with the lateral axis
-        uncontrolled, and an aircraft can roll over with its α and n_z inside their limits.
-    pitch_limits_deg : (lo, hi)
-        Pitch attitude θ [deg] outside which the run ends as departed.
-    min_agl_ft : float
-        Ground contact below this height.
+    alpha_limits_deg, nz_limits, min_agl_ft, bank_limit_deg, pitch_limits_deg, body_rate_limit_dps,
+    speed_limits_fps, altitude_limits_ft : optional
+        The envelope the run must stay inside (:class:`~flightsmc.flight.envelope.Envelope`: where it ends as
+        diverged or departed); each given here overrides the aircraft's (``[envelope_limits]``), None keeps it.
     sample_every : int
         Record every k-th controller step.
     properties : mapping of str to float
@@ -260,11 +256,14 @@ class FlightConfig:
     initial_offset: Mapping[str, float] = field(default_factory=dict)
     turbulence: Turbulence | None = None
     gust: Gust | None = None
-    alpha_limits_deg: tuple[float, float] = (-20.0, 40.0)
-    nz_limits: tuple[float, float] = (-4.0, 9.5)
-    bank_limit_deg: float = 90.0
-    pitch_limits_deg: tuple[float, float] = (-60.0, 60.0)
-    min_agl_ft: float = 20.0
+    alpha_limits_deg: tuple[float, float] | None = None
+    nz_limits: tuple[float, float] | None = None
+    bank_limit_deg: float | None = None
+    pitch_limits_deg: tuple[float, float] | None = None
+    min_agl_ft: float | None = None
+    body_rate_limit_dps: float | None = None
+    speed_limits_fps: tuple[float, float] | None = None
+    altitude_limits_ft: tuple[float, float] | None = None
     sample_every: int = 1
     properties: Mapping[str, float] = field(default_factory=dict)
     sensor_noise: Mapping[str, float] = field(default_factory=dict)
@@ -300,13 +299,7 @@ class FlightConfig:
         if self.controller_hz is not None:
             number(self.controller_hz, "controller_hz", SimulationError, lo=0.0, hi=math.inf, lo_open=True)
             check_runs_once(self.duration_s, self.controller_hz)
-        for what in ("alpha_limits_deg", "nz_limits", "pitch_limits_deg"):
-            pair = getattr(self, what)
-            if not (isinstance(pair, (tuple, list)) and len(pair) == 2):
-                raise SimulationError(f"{what}: expected a pair (lo, hi), got {pair!r}")
-            lo = number(pair[0], f"{what} lo", SimulationError)
-            if not number(pair[1], f"{what} hi", SimulationError) > lo:
-                raise SimulationError(f"{what}: expected finite (lo, hi) with lo < hi, got {tuple(pair)}")
+        check_envelope_values({k: getattr(self, k) for k in ENVELOPE_KEYS}, "FlightConfig", SimulationError)
         if self.tracked is not None:
             expect(self.tracked, (tuple, list), "tracked", SimulationError, hint="output names, or None")
             for name in self.tracked:
@@ -317,8 +310,6 @@ class FlightConfig:
             number(value, f"initial_offset[{name!r}]", SimulationError)
         for name, value in (self.complementary or {}).items():
             number(value, f"complementary[{name!r}]", SimulationError, lo=0.0, lo_open=True)
-        number(self.bank_limit_deg, "bank_limit_deg", SimulationError, lo=0.0, hi=180.0, lo_open=True)
-        number(self.min_agl_ft, "min_agl_ft", SimulationError, lo=-math.inf, hi=math.inf)
         for name, tau in self.actuator_tau_s.items():
             number(tau, f"actuator_tau_s[{name!r}]", SimulationError, lo=0.0, hi=MAX_ACTUATOR_TAU_S)
         for name, gain in self.actuator_gain.items():
@@ -371,6 +362,8 @@ class FlightSetup:
         Controller periods flown.
     R, Y_m, U_ff : ndarray
         Reference, ideal-model output and feedforward at every controller step.
+    envelope : Envelope
+        The aircraft's envelope with the configuration's overrides.
     """
 
     u0: np.ndarray
@@ -386,3 +379,4 @@ class FlightSetup:
     R: np.ndarray
     Y_m: np.ndarray
     U_ff: np.ndarray
+    envelope: Envelope = field(default_factory=Envelope)

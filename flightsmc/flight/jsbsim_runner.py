@@ -181,11 +181,12 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
     # boundary layer of every step flown. Shared properties are read once.
     out_props = [ac.outputs[n].property for n in triple.outputs]
     recorded = [FLIGHT_PROPERTIES[k] for k in RECORDED_FLIGHT_DATA]
-    before = list(dict.fromkeys(out_props + recorded + [FLIGHT_PROPERTIES["agl_ft"]]))
+    envelope_keys = ("alpha_deg", "nz_g", "agl_ft", "phi", "theta", "p", "q", "r", "vt_fps", "h_ft")
+    before = list(dict.fromkeys(out_props + recorded + [FLIGHT_PROPERTIES[k] for k in envelope_keys]))
     i_out = [before.index(p) for p in out_props]
     i_rec = [before.index(FLIGHT_PROPERTIES[k]) for k in RECORDED_FLIGHT_DATA]
-    i_alpha, i_nz, i_agl, i_phi, i_theta = (before.index(FLIGHT_PROPERTIES[k])
-                                            for k in ("alpha_deg", "nz_g", "agl_ft", "phi", "theta"))
+    i_alpha, i_nz, i_agl, i_phi, i_theta, i_p, i_q, i_r, i_vt, i_h = (before.index(FLIGHT_PROPERTIES[k])
+                                                                      for k in envelope_keys)
     m = triple.m
     after = system.props["s"] + system.props["ue"] + system.props["cmd"]
     if reference == "xml":  # the base the system computed (for the demand and saturation record)
@@ -228,8 +229,10 @@ def fly_jsbsim_xml(design: SMCDesign, trim_point: TrimPoint, config: FlightConfi
             continue
         measured = sample()
         nan = any(measured[i] != measured[i] for i in i_out)
-        reason = departure_reason(cfg, nan=nan, alpha=measured[i_alpha], nz=measured[i_nz], agl=measured[i_agl],
-                                  phi=measured[i_phi], theta=measured[i_theta])
+        reason = departure_reason(setup.envelope, nan=nan, alpha=measured[i_alpha], nz=measured[i_nz],
+                                  agl=measured[i_agl], phi=measured[i_phi], theta=measured[i_theta],
+                                  p=measured[i_p], q=measured[i_q], r=measured[i_r], vt=measured[i_vt],
+                                  h=measured[i_h])
         if reason is not None:
             book.end_reason = reason
             book.ending_frame = [measured[i] for i in i_rec]
