@@ -10,10 +10,16 @@ Entity paths (one timeline, ``sim_time``, a duration in seconds):
 - ``outputs/<name>/measured``   output (deviation from trim)
 - ``outputs/<name>/ideal``      ideal-model output, where there is one (model following)
 - ``outputs/<name>/error``      tracking error: ideal - measured (the reference is 0 without an ideal model)
+- ``outputs/<name>/command``    the pilot's command on a tracked output: the reference the ideal model is driven with
 - ``inputs/<name>/demand``, ``inputs/<name>/applied`` (after clipping), ``inputs/<name>/min`` and
   ``inputs/<name>/max`` (limits), ``inputs/<name>/position_limited`` and ``inputs/<name>/rate_limited``
   (points at the applied value on the samples a position or a rate limit clipped)
-- ``switching/s<i>``, ``switching/norm`` (‖s‖), ``switching/delta`` and ``switching/minus_delta`` (±δ)
+- ``inputs/<name>/rate``        the applied input's rate [1/s] (:func:`input_rate`, a backward difference), with
+  ``inputs/<name>/rate_min`` and ``inputs/<name>/rate_max`` (±rate limit) and ``inputs/<name>/rate_at_limit``
+  (points at the rate on the rate-limited samples)
+- ``switching/s<i>`` (named after the input it belongs to, :func:`switching_labels`), ``switching/norm`` (‖s‖),
+  ``switching/delta`` and ``switching/minus_delta`` (±δ), ``switching/norm_over_delta`` (‖s‖/δ) and
+  ``switching/one`` (the boundary layer's edge, 1), the last two when δ > 0
 - ``flight/<key>``              α, β [deg] (NaN below :data:`AIRSPEED_MIN_KTS` of true airspeed, where they
   are undefined), load factor n_z [g], true airspeed and ground speed [kt] (JSBSim runs)
 - ``world``                     FRD view coordinates (x north, y east, z down: NED); ``world/trajectory``
@@ -24,14 +30,15 @@ Entity paths (one timeline, ``sim_time``, a duration in seconds):
 
 The recording is named (:attr:`RunRecord.title`) and carries properties: ``run`` (aircraft, channel,
 design point, flight point, method, seed ...: :attr:`RunRecord.properties`), ``metrics`` (the run's
-key metrics, in the recorded units) and ``layout`` (what :func:`layout_blueprint` needs, so that
-``flightsmc view`` can lay out several recordings with one blueprint).
+key metrics, in the recorded units, with the RMS rate of each input: :func:`rms_rates`) and ``layout``
+(what :func:`layout_blueprint` needs, so that ``flightsmc view`` can lay out several recordings with one
+blueprint).
 
 Series are buffered in numpy and sent with ``send_columns`` (one call per series) at the end;
 fixed data (styles, the trajectory, the body) are logged once as static. The file is written
 beside its final name and renamed when complete.
 
-The module is a little over 600 lines on purpose: the entity paths written here and the views of the
+The module is near 800 lines on purpose: the entity paths written here and the views of the
 blueprint that show them are one schema, and keeping them in one file keeps a renamed path from
 leaving an empty view behind.
 """
@@ -53,7 +60,8 @@ import rerun.blueprint as rrb
 
 __all__ = ["APPLICATION_ID", "AIRSPEED_MIN_KTS", "RunRecord", "Layout", "blueprint", "layout_blueprint",
            "layout_of", "merge_layouts", "display_unit", "boundary_layer_events", "key_metrics",
-           "write_recording", "save_atomically", "send_series"]
+           "write_recording", "save_atomically", "send_series", "data_range", "time_series_view", "input_rate",
+           "rms_rates", "switching_labels", "INPUT_RATE_UNIT"]
 
 APPLICATION_ID = "flightsmc"
 
@@ -74,10 +82,16 @@ _MEASURED = (110, 180, 255)
 _IDEAL = (255, 170, 60, 150)
 _ERROR = (225, 140, 255)
 _APPLIED = (110, 180, 255)
-_DEMAND = (170, 170, 170)
+# The demand is a wide translucent band under the applied input: where no limit holds the two coincide and
+# both still show.
+_DEMAND = (200, 200, 200, 110)
 _LIMIT = (255, 90, 90)
-_POSITION_LIMITED = (255, 70, 70)
-_RATE_LIMITED = (255, 200, 40)
+# Markers must not vanish on the red limit line: white diamonds at a position limit, yellow crosses at a rate limit.
+_POSITION_LIMITED = (255, 255, 255)
+_RATE_LIMITED = (255, 210, 40)
+_RATE = (120, 230, 160)
+_RATE_LIMIT = (255, 150, 60)
+_COMMAND = (235, 235, 235)
 _NORM = (240, 240, 240)
 _DELTA = (255, 130, 130)
 _PALETTE = ((90, 200, 255), (255, 200, 60), (140, 240, 120), (255, 120, 200), (180, 150, 255), (255, 150, 90),
@@ -120,6 +134,10 @@ class RunRecord:
     metrics : mapping
         The run's metrics (:func:`flightsmc.flight.closed_loop.flight_metrics` or
         :func:`flightsmc.linear_sim.run_metrics`); :func:`key_metrics` picks what is recorded.
+    commands : mapping of output name to (N,) ndarray
+        The pilot's command: the reference the ideal model is driven with, per tracked output (design units).
+    rate_limits : mapping of input name to float
+        Rate limit of each input [input unit/s]; drawn as ±limit lines on the input's rate plot.
     """
 
     t: np.ndarray
@@ -140,6 +158,8 @@ class RunRecord:
     rate_limited: Mapping[str, np.ndarray] = field(default_factory=dict)
     properties: Mapping[str, Any] = field(default_factory=dict)
     metrics: Mapping[str, Any] = field(default_factory=dict)
+    commands: Mapping[str, np.ndarray] = field(default_factory=dict)
+    rate_limits: Mapping[str, float] = field(default_factory=dict)
 
 
 def display_unit(unit: str | None) -> tuple[str, float]:
@@ -151,6 +171,41 @@ def display_unit(unit: str | None) -> tuple[str, float]:
     if u.startswith("rad"):
         return "deg" + u[3:], 180.0 / math.pi
     return u, 1.0
+
+
+#: Unit of an input's rate: inputs are recorded in their normalised command unit ``[-]``, their rates per second.
+INPUT_RATE_UNIT = "1/s"
+
+
+def input_rate(t: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(times, rate) of an applied input: the backward difference (u[k] - u[k-1]) / (t[k] - t[k-1]) at t[k].
+
+    The rate limiter bounds the step between successive commands, so on a run recorded every
+    controller step a rate-limited sample has ``|rate|`` equal to the limit; recorded every few steps
+    the rate is the mean over the interval (never above the limit either).
+    """
+    t, u = np.asarray(t, dtype=float).reshape(-1), np.asarray(u, dtype=float).reshape(-1)
+    if t.size < 2:
+        return np.zeros(0), np.zeros(0)
+    return t[1:], np.diff(u) / np.diff(t)
+
+
+def rms_rates(record: RunRecord) -> dict[str, float]:
+    """``{"<input> rms rate [1/s]": RMS of its :func:`input_rate`}``: what a rate-limited actuator is asked
+    for (the figure to weigh against its rate limit)."""
+    out = {}
+    for name, series in record.inputs.items():
+        _, rate = input_rate(record.t, series)
+        if rate.size:
+            out[f"{name} rms rate [{INPUT_RATE_UNIT}]"] = float(np.sqrt(np.mean(rate**2)))
+    return out
+
+
+def switching_labels(n_s: int, inputs: Sequence[str], outputs: Sequence[str]) -> list[str]:
+    """Names of the switching functions s_i: after the input each belongs to (one s_i per input, FCB = I), or
+    after the output when there is one per output instead; plain ``s<i>`` otherwise."""
+    owners = list(inputs) if n_s == len(inputs) else list(outputs) if n_s == len(outputs) else []
+    return [f"s{i + 1} ({owners[i]})" if owners else f"s{i + 1}" for i in range(n_s)]
 
 
 def _flight_label(key: str) -> tuple[str, str]:
@@ -226,7 +281,7 @@ def merge_layouts(layouts: Iterable[Layout]) -> Layout:
                   body_scale=max((lay.body_scale for lay in layouts), default=1.0))
 
 
-def _data_range(arrays: Iterable[Any], series: int) -> tuple[float, float, int]:
+def data_range(arrays: Iterable[Any], series: int) -> tuple[float, float, int]:
     """(lo, hi, series) of the finite values of ``arrays``."""
     finite = [a[np.isfinite(a)] for a in (np.asarray(x, dtype=float).ravel() for x in arrays)]
     values = np.concatenate(finite) if finite else np.zeros(0)
@@ -259,6 +314,7 @@ class _Scaled:
     outputs: dict[str, np.ndarray]
     ideal: dict[str, np.ndarray]
     error: dict[str, np.ndarray]
+    commands: dict[str, np.ndarray]
     units: dict[str, str]
     flight: dict[str, np.ndarray]
     s: np.ndarray
@@ -266,11 +322,13 @@ class _Scaled:
 
 def _scaled(record: RunRecord) -> _Scaled:
     t = np.asarray(record.t, dtype=float)
-    outputs, ideal, error, units = {}, {}, {}, {}
+    outputs, ideal, error, commands, units = {}, {}, {}, {}, {}
     for name, series in record.outputs.items():
         unit, k = display_unit(record.units.get(name))
         units[name] = unit
         outputs[name] = np.asarray(series, dtype=float) * k
+        if name in record.commands:
+            commands[name] = np.asarray(record.commands[name], dtype=float) * k
         if name in record.ideal:
             ideal[name] = np.asarray(record.ideal[name], dtype=float) * k
         error[name] = ideal.get(name, np.zeros_like(outputs[name])) - outputs[name]
@@ -282,7 +340,7 @@ def _scaled(record: RunRecord) -> _Scaled:
                 flight[key][slow] = np.nan
     s = np.asarray(record.s, dtype=float)
     s = s.reshape(t.size, -1) if s.size else np.zeros((t.size, s.shape[-1] if s.ndim == 2 else 0))
-    return _Scaled(outputs, ideal, error, units, flight, s)
+    return _Scaled(outputs, ideal, error, commands, units, flight, s)
 
 
 def _body_scale(position_ft: np.ndarray | None) -> float:
@@ -302,7 +360,8 @@ def layout_of(record: RunRecord) -> Layout:
     sc = _scaled(record)
     plots = {}
     for name in sc.outputs:
-        plots[f"outputs/{name}"] = _data_range([sc.outputs[name], sc.ideal.get(name, [])], 1 + (name in sc.ideal))
+        plots[f"outputs/{name}"] = data_range([sc.outputs[name], sc.ideal.get(name, []), sc.commands.get(name, [])],
+                                               1 + (name in sc.ideal) + (name in sc.commands))
     for name, series in record.inputs.items():
         flags = [f for f in (record.position_limited.get(name), record.rate_limited.get(name))
                  if f is not None and np.any(f)]
@@ -311,18 +370,31 @@ def layout_of(record: RunRecord) -> Layout:
         if name in record.limits:  # a demand far beyond the limits must not squash the applied input
             lo, hi = record.limits[name]
             demand = np.clip(demand, lo - 0.5 * (hi - lo), hi + 0.5 * (hi - lo))
-        plots[f"inputs/{name}"] = _data_range([series, demand, list(record.limits.get(name, ()))], rows)
+        plots[f"inputs/{name}"] = data_range([series, demand, list(record.limits.get(name, ()))], rows)
+        _, rate = input_rate(record.t, series)
+        limit = record.rate_limits.get(name)
+        marks = record.rate_limited.get(name)
+        rows = 1 + 2 * (limit is not None) + (marks is not None and bool(np.any(marks)))
+        plots[f"inputs/{name}/rate"] = data_range([rate, [] if limit is None else [-limit, limit]], rows)
     if sc.s.shape[1]:
-        plots["switching/norm"] = _data_range([np.linalg.norm(sc.s, axis=1), [0.0, record.delta]], 2)
-        plots["switching/s"] = _data_range([sc.s, [-record.delta, record.delta]], sc.s.shape[1] + 2)
+        plots["switching/norm"] = data_range([np.linalg.norm(sc.s, axis=1), [0.0, record.delta]], 2)
+        plots["switching/s"] = data_range([sc.s, [-record.delta, record.delta]], sc.s.shape[1] + 2)
+        if record.delta > 0:  # ‖s‖/δ, its reaching phase cut at 10 so that the line at 1 stays readable
+            ratio = np.minimum(np.linalg.norm(sc.s, axis=1) / record.delta, _RATIO_SHOWN)
+            plots["switching/ratio"] = data_range([ratio, [0.0, 1.0]], 2)
     world = record.position_ft is not None and record.quaternion_xyzw is not None
     return Layout(outputs=tuple(sc.units.items()), inputs=tuple(record.inputs), n_s=sc.s.shape[1],
                   flight=tuple(sc.flight), world=world, plots=plots,
                   body_scale=_body_scale(record.position_ft) if world else 1.0)
 
 
-def _plot(origin: str, name: str, *, contents: Sequence[str] | None = None,
-          plot: tuple[float, float, int] | None = None, height_pt: float = _TAB_HEIGHT_PT) -> rrb.TimeSeriesView:
+#: ‖s‖/δ plots show at most this much of the reaching phase (the data above it is recorded, only cut off the axis).
+_RATIO_SHOWN = 10.0
+
+
+def time_series_view(origin: str, name: str, *, contents: Sequence[str] | None = None,
+                     plot: tuple[float, float, int] | None = None,
+                     height_pt: float = _TAB_HEIGHT_PT) -> rrb.TimeSeriesView:
     """A time-series view; with several series (``plot``) its legend sits top right above the data."""
     legend = plot is not None and plot[2] > 1
     return rrb.TimeSeriesView(
@@ -330,6 +402,11 @@ def _plot(origin: str, name: str, *, contents: Sequence[str] | None = None,
         axis_y=_y_axis(plot, height_pt) if legend else None,
         plot_legend=rrb.PlotLegend(corner=rrb.Corner2D.RightTop, visible=legend),
     )
+
+
+#: The series of an input's position plot and of its rate plot (children of ``inputs/<name>``).
+_POSITION_SERIES = ("demand", "applied", "min", "max", "position_limited", "rate_limited")
+_RATE_SERIES = ("rate", "rate_min", "rate_max", "rate_at_limit")
 
 
 def _rows(views: Sequence[Any], per_row: int) -> list[rrb.Horizontal]:
@@ -348,9 +425,10 @@ def layout_blueprint(layout: Layout, *, tab: int = 0) -> rrb.Blueprint:
     n_rows = math.ceil(n_out / per_row)
     paired = n_rows == 1  # up to 3 outputs: each over its error; more: the errors on a tab of their own
     out_h = _TAB_HEIGHT_PT / n_rows * (0.6 if paired else 1.0) - 30.0
-    outputs = [_plot(f"/outputs/{n}", f"{n} [{u}]", contents=["$origin/ideal", "$origin/measured"],
-                     plot=r.get(f"outputs/{n}"), height_pt=out_h) for n, u in layout.outputs]
-    errors = [_plot(f"/outputs/{n}", f"{n} error: ideal - measured [{u}]", contents=["$origin/error"])
+    outputs = [time_series_view(f"/outputs/{n}", f"{n} [{u}]",
+                                contents=["$origin/ideal", "$origin/command", "$origin/measured"],
+                                plot=r.get(f"outputs/{n}"), height_pt=out_h) for n, u in layout.outputs]
+    errors = [time_series_view(f"/outputs/{n}", f"{n} error: ideal - measured [{u}]", contents=["$origin/error"])
               for n, u in layout.outputs]
     if paired:
         tabs = [rrb.Horizontal(*[rrb.Vertical(o, e, row_shares=[3, 2]) for o, e in zip(outputs, errors, strict=True)],
@@ -359,20 +437,32 @@ def layout_blueprint(layout: Layout, *, tab: int = 0) -> rrb.Blueprint:
         tabs = [rrb.Vertical(*_rows(outputs, per_row), name="tracking"),
                 rrb.Vertical(*_rows(errors, per_row), name="tracking errors")]
     per_row = 2 if len(layout.inputs) > 1 else 1
-    in_h = _TAB_HEIGHT_PT / math.ceil(len(layout.inputs) / per_row) - 30.0
-    actuators = rrb.Vertical(*_rows([_plot(f"/inputs/{n}", f"{n} [-] (deviation from trim)", plot=r.get(f"inputs/{n}"),
-                                           height_pt=in_h) for n in layout.inputs], per_row), name="actuators")
+    in_h = _TAB_HEIGHT_PT / math.ceil(len(layout.inputs) / per_row) / 2 - 30.0
+    actuators = rrb.Vertical(*_rows([rrb.Vertical(
+        time_series_view(f"/inputs/{n}", f"{n} [-] (deviation from trim)",
+                         contents=[f"$origin/{k}" for k in _POSITION_SERIES], plot=r.get(f"inputs/{n}"),
+                         height_pt=in_h),
+        time_series_view(f"/inputs/{n}", f"{n} rate [{INPUT_RATE_UNIT}] against its rate limit",
+                         contents=[f"$origin/{k}" for k in _RATE_SERIES], plot=r.get(f"inputs/{n}/rate"),
+                         height_pt=in_h))
+        for n in layout.inputs], per_row), name="actuators")
     s_paths = [f"/switching/s{i + 1}" for i in range(layout.n_s)]
     half = _TAB_HEIGHT_PT / 2 - 30.0
+    if "switching/ratio" in r:
+        first = time_series_view("/switching", "||s|| / delta: inside the boundary layer below 1 [-]",
+                      contents=["$origin/norm_over_delta", "$origin/one"], plot=r["switching/ratio"], height_pt=half)
+    else:  # δ = 0: no ratio to draw
+        first = time_series_view("/switching", "||s|| against the boundary layer delta [-]",
+                      contents=["$origin/norm", "$origin/delta"], plot=r.get("switching/norm"), height_pt=half)
     sliding = rrb.Vertical(
-        _plot("/switching", "||s|| against the boundary layer delta [-]", contents=["$origin/norm", "$origin/delta"],
-              plot=r.get("switching/norm"), height_pt=half),
-        _plot("/switching", "s_i against +-delta [-]", contents=[*s_paths, "$origin/delta", "$origin/minus_delta"],
-              plot=r.get("switching/s"), height_pt=half),
+        first,
+        time_series_view("/switching", "s_i against +-delta [-]",
+                         contents=[*s_paths, "$origin/delta", "$origin/minus_delta"], plot=r.get("switching/s"),
+                         height_pt=half),
         name="sliding variable")
     tabs += [actuators, sliding] if layout.n_s else [actuators]  # a law without a sliding variable (lqg): none
     if layout.flight:
-        views = [_plot(f"/flight/{key}", "{} [{}]".format(*_flight_label(key))) for key in layout.flight]
+        views = [time_series_view(f"/flight/{key}", "{} [{}]".format(*_flight_label(key))) for key in layout.flight]
         tabs.append(rrb.Vertical(*_rows(views, 3), name="flight data"))
     events = rrb.TextLogView(origin="/events", name="events", columns=rrb.TextLogColumns(
         timeline_columns=[rrb.encodings.TimelineColumn("sim_time")],
@@ -450,6 +540,9 @@ def run_summary(record: RunRecord, metrics: Mapping[str, Any], body_scale: float
             if k.startswith("tracking rms "))]
     if rms:
         outcome.append("rms error " + ", ".join(rms))
+    rates = [f"{k.split(' rms rate ')[0]} {v:.2g}/s" for k, v in metrics.items() if " rms rate [" in k]
+    if rates:
+        outcome.append("rms rate " + ", ".join(rates))
     if body_scale > 1:
         props.append(f"(3D: aircraft drawn {body_scale:.0f}x size)")
     return "\n\n".join(line for line in (f"**{record.title}**", " · ".join(props), " · ".join(outcome)) if line)
@@ -491,11 +584,11 @@ def _style(rec: rr.RecordingStream, path: str, name: str, color: Sequence[int], 
 
 
 def _points(rec: rr.RecordingStream, path: str, name: str, color: Sequence[int], t: np.ndarray,
-            values: np.ndarray, flags: np.ndarray) -> None:
+            values: np.ndarray, flags: np.ndarray, marker: str = "Circle") -> None:
     flags = np.asarray(flags, dtype=bool).reshape(-1)
     if not flags.any():
         return
-    rec.log(path, rr.SeriesPoints(names=name, colors=[color], marker_sizes=1.5), static=True)
+    rec.log(path, rr.SeriesPoints(names=name, colors=[color], markers=marker, marker_sizes=3.0), static=True)
     send_series(rec, path, t[flags], values[flags])
 
 
@@ -589,6 +682,26 @@ def save_atomically(path: str | Path, application_id: str, default_blueprint: rr
     return path
 
 
+def _log_rate(rec: rr.RecordingStream, record: RunRecord, name: str, t: np.ndarray, series: np.ndarray,
+              ends: np.ndarray) -> None:
+    """``inputs/<name>/rate`` (:func:`input_rate`), its ±rate limit and the rate-limited samples at their rate."""
+    t_rate, rate = input_rate(t, series)
+    if not rate.size:
+        return
+    unit = INPUT_RATE_UNIT
+    _style(rec, f"inputs/{name}/rate", f"{name} rate [{unit}]", _RATE, 1.5)
+    send_series(rec, f"inputs/{name}/rate", t_rate, rate)
+    if name in record.rate_limits:
+        limit = float(record.rate_limits[name])
+        for key, value in (("rate_min", -limit), ("rate_max", limit)):
+            _style(rec, f"inputs/{name}/{key}", f"{name} {key.replace('_', ' ')} [{unit}]", _RATE_LIMIT, 1.0)
+            send_series(rec, f"inputs/{name}/{key}", ends, np.full(2, value))
+    if name in record.rate_limited:
+        flags = np.asarray(record.rate_limited[name], dtype=bool).reshape(-1)[1:]
+        _points(rec, f"inputs/{name}/rate_at_limit", f"{name} rate-limited [{unit}]", _RATE_LIMITED, t_rate, rate,
+                flags, "Cross")
+
+
 def _log_record(rec: rr.RecordingStream, record: RunRecord, layout: Layout) -> None:
     t = np.asarray(record.t, dtype=float)
     sc = _scaled(record)
@@ -597,7 +710,7 @@ def _log_record(rec: rr.RecordingStream, record: RunRecord, layout: Layout) -> N
     if props:
         rec.send_property("run", rr.AnyValues(**props))
     sliding = sc.s.shape[1] > 0
-    metrics = key_metrics(record.metrics, record.units)
+    metrics = key_metrics(record.metrics, record.units) | rms_rates(record)
     if not sliding:  # a law without a sliding variable (lqg, lqi): no boundary-layer figures
         for key in ("boundary_layer_fraction", "s_rms", "reach_time_s"):
             metrics.pop(key, None)
@@ -612,12 +725,16 @@ def _log_record(rec: rr.RecordingStream, record: RunRecord, layout: Layout) -> N
         if name in sc.ideal:
             _style(rec, f"outputs/{name}/ideal", f"{name} ideal model [{unit}]", _IDEAL, 5.0)
             send_series(rec, f"outputs/{name}/ideal", t, sc.ideal[name])
+        if name in sc.commands:
+            _style(rec, f"outputs/{name}/command", f"{name} command [{unit}]", _COMMAND, 1.0)
+            send_series(rec, f"outputs/{name}/command", t, sc.commands[name])
         _style(rec, f"outputs/{name}/measured", f"{name} measured [{unit}]", _MEASURED, 1.2)
         send_series(rec, f"outputs/{name}/measured", t, series)
         _style(rec, f"outputs/{name}/error", f"{name} error [{unit}]", _ERROR, 1.2)
         send_series(rec, f"outputs/{name}/error", t, sc.error[name])
+    labels = switching_labels(sc.s.shape[1], tuple(record.inputs), tuple(record.outputs))
     for i in range(sc.s.shape[1]):
-        _style(rec, f"switching/s{i + 1}", f"s{i + 1} [-]", _PALETTE[i % len(_PALETTE)], 1.2)
+        _style(rec, f"switching/s{i + 1}", f"{labels[i]} [-]", _PALETTE[i % len(_PALETTE)], 1.2)
         send_series(rec, f"switching/s{i + 1}", t, sc.s[:, i])
     if sliding:
         _style(rec, "switching/norm", "||s|| [-]", _NORM, 1.5)
@@ -625,10 +742,15 @@ def _log_record(rec: rr.RecordingStream, record: RunRecord, layout: Layout) -> N
         for key, sign in (("delta", "+"), ("minus_delta", "-")):
             _style(rec, f"switching/{key}", f"{sign}delta [-]", _DELTA, 1.5)
             send_series(rec, f"switching/{key}", ends, np.full(2, float(f"{sign}1") * record.delta))
+        if record.delta > 0:
+            _style(rec, "switching/norm_over_delta", "||s||/delta [-]", _NORM, 1.5)
+            send_series(rec, "switching/norm_over_delta", t, np.linalg.norm(sc.s, axis=1) / record.delta)
+            _style(rec, "switching/one", "boundary layer ||s|| = delta [-]", _DELTA, 1.5)
+            send_series(rec, "switching/one", ends, np.ones(2))
     for name, series in record.inputs.items():
         series = np.asarray(series, dtype=float)
         if name in record.demands:
-            _style(rec, f"inputs/{name}/demand", f"{name} demand [-]", _DEMAND, 1.0)
+            _style(rec, f"inputs/{name}/demand", f"{name} demand [-]", _DEMAND, 4.0)
             send_series(rec, f"inputs/{name}/demand", t, record.demands[name])
         _style(rec, f"inputs/{name}/applied", f"{name} applied [-]", _APPLIED, 1.5)
         send_series(rec, f"inputs/{name}/applied", t, series)
@@ -639,10 +761,11 @@ def _log_record(rec: rr.RecordingStream, record: RunRecord, layout: Layout) -> N
                 send_series(rec, f"inputs/{name}/{key}", ends, np.full(2, value))
         if name in record.position_limited:
             _points(rec, f"inputs/{name}/position_limited", f"{name} position-limited [-]", _POSITION_LIMITED, t,
-                    series, record.position_limited[name])
+                    series, record.position_limited[name], "Diamond")
         if name in record.rate_limited:
             _points(rec, f"inputs/{name}/rate_limited", f"{name} rate-limited [-]", _RATE_LIMITED, t, series,
-                    record.rate_limited[name])
+                    record.rate_limited[name], "Cross")
+        _log_rate(rec, record, name, t, series, ends)
     for i, (key, series) in enumerate(sc.flight.items()):
         label, unit = _flight_label(key)
         _style(rec, f"flight/{key}", f"{label} [{unit}]", _PALETTE[i % len(_PALETTE)], 1.5)

@@ -66,7 +66,8 @@ def synthetic(n: int = 501, *, with_ideal: bool = True, title: str = "test · f1
                               "tracking": {"theta": {"rms": 0.01, "peak": 0.02}, "V": {"rms": 2.0, "peak": 3.0}},
                               "steady_state_error": {"theta": -0.001},
                               "inputs": {"elevator": {"position_limited_fraction": 0.1, "rate_limited_fraction": 0.05,
-                                                      "activity": 0.3}}})
+                                                      "activity": 0.3}}},
+                     commands={"theta": np.where(t >= 1.0, 0.05, 0.0)}, rate_limits={"elevator": 1.5, "throttle": 0.5})
 
 
 @pytest.fixture(scope="module")
@@ -131,7 +132,7 @@ def test_every_series_and_plot_name_carries_a_unit(written):
 
     for part in layout_blueprint(layout_of(synthetic())).root_container.contents:
         walk(part)
-    assert len(views) == 3 * 2 + 2 + 2 + 5
+    assert len(views) == 3 * 2 + 2 * 2 + 2 + 5  # outputs and errors, inputs and their rates, sliding, flight
     for name in views:
         assert re.search(r"\[[^\]]+\]", name), name
 
@@ -222,13 +223,13 @@ def test_layout_is_recorded_and_layouts_merge_to_hold_every_run(written, tmp_pat
     assert lay == layout_of(record)
     assert lay.outputs == (("theta", "deg"), ("q", "deg/s"), ("V", "ft/s")) and lay.n_s == 2 and lay.world
     lo, hi, n = lay.plots["outputs/theta"]
-    assert (lo, hi, n) == (pytest.approx(-0.05 * DEG, rel=1e-3), pytest.approx(0.05 * DEG, rel=1e-3), 2)
+    assert (lo, hi, n) == (pytest.approx(-0.05 * DEG, rel=1e-3), pytest.approx(0.05 * DEG, rel=1e-3), 3)
     other = Layout(outputs=(("phi", "deg"), ("theta", "deg")), inputs=("aileron",), n_s=3,
                    plots={"outputs/theta": (-10.0, 1.0, 2)})
     merged = merge_layouts([lay, other])
     assert [n for n, _ in merged.outputs] == ["theta", "q", "V", "phi"]
     assert merged.inputs == ("elevator", "throttle", "aileron") and merged.n_s == 3 and merged.world
-    assert merged.plots["outputs/theta"] == (-10.0, pytest.approx(0.05 * DEG, rel=1e-3), 2)
+    assert merged.plots["outputs/theta"] == (-10.0, pytest.approx(0.05 * DEG, rel=1e-3), 3)
     assert Layout.from_json(merged.to_json()) == merged
 
 
@@ -382,3 +383,69 @@ def test_view_of_a_folder_without_recordings_exits_2(tmp_path, capsys):
     assert main(["view", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert "no .rrd recordings" in err and err.count("\n") == 1
+
+
+def test_the_rate_of_each_input_is_its_backward_difference_with_the_rate_limit_beside_it(written):
+    path, record = written
+    series = read_series(path)
+    for name, u in record.inputs.items():
+        t, rate = series[f"/inputs/{name}/rate"]
+        np.testing.assert_allclose(t, record.t[1:], atol=1e-9)
+        np.testing.assert_allclose(rate, np.diff(u) / np.diff(record.t), rtol=1e-12, atol=1e-12)
+        limit = record.rate_limits[name]
+        assert set(series[f"/inputs/{name}/rate_max"][1]) == {limit}
+        assert set(series[f"/inputs/{name}/rate_min"][1]) == {-limit}
+    flags = record.rate_limited["elevator"][1:]
+    t, v = series["/inputs/elevator/rate_at_limit"]
+    np.testing.assert_allclose(t, record.t[1:][flags], atol=1e-9)
+    np.testing.assert_allclose(v, (np.diff(record.inputs["elevator"]) / np.diff(record.t))[flags], rtol=1e-12)
+    assert series_names(path)["/inputs/elevator/rate"] == "elevator rate [1/s]"
+
+
+def test_the_rms_rate_of_each_input_is_a_recorded_metric_and_in_the_run_text(written):
+    path, record = written
+    m = read_properties(path)["metrics"]
+    for name, u in record.inputs.items():
+        expected = math.sqrt(np.mean((np.diff(u) / np.diff(record.t)) ** 2))
+        assert m[f"{name} rms rate [1/s]"] == pytest.approx(expected, rel=1e-12)
+    from rerun.chunk import RrdReader
+
+    text = next(row[0] for chunk in RrdReader(str(path)).stream() if chunk.entity_path == "/run"
+                for row in chunk.to_record_batch().column("TextDocument:text").to_pylist())
+    assert "rms rate elevator " in text and "throttle " in text
+
+
+def test_the_pilots_command_is_recorded_beside_the_ideal_model_and_the_measured_output(written):
+    path, record = written
+    series = read_series(path)
+    _, command = series["/outputs/theta/command"]
+    np.testing.assert_allclose(command, record.commands["theta"] * DEG, rtol=1e-12)
+    assert "/outputs/q/command" not in series  # not a tracked output
+    assert series_names(path)["/outputs/theta/command"] == "theta command [deg]"
+    assert read_layout(path).plots["outputs/theta"][2] == 3  # measured, ideal, command
+
+
+def test_limit_markers_are_not_drawn_in_the_limit_lines_colour(written):
+    from rerun.chunk import RrdReader
+
+    colours = {}
+    for chunk in RrdReader(str(written[0])).stream():
+        batch = chunk.to_record_batch()
+        for column in ("SeriesLines:colors", "SeriesPoints:colors"):
+            if column in batch.schema.names:
+                colours[chunk.entity_path] = batch.column(column).to_pylist()[0][0]
+    assert colours["/inputs/elevator/position_limited"] != colours["/inputs/elevator/max"]
+    assert colours["/inputs/elevator/rate_limited"] != colours["/inputs/elevator/max"]
+    assert colours["/inputs/elevator/demand"] != colours["/inputs/elevator/applied"]
+
+
+def test_switching_functions_are_named_after_their_inputs_and_norm_over_delta_has_a_line_at_1(written):
+    path, record = written
+    names = series_names(path)
+    assert names["/switching/s1"] == "s1 (elevator) [-]" and names["/switching/s2"] == "s2 (throttle) [-]"
+    series = read_series(path)
+    np.testing.assert_allclose(series["/switching/norm_over_delta"][1],
+                               np.linalg.norm(record.s, axis=1) / record.delta, rtol=1e-12)
+    assert set(series["/switching/one"][1]) == {1.0}
+    assert rec_mod.switching_labels(3, ("a", "b"), ("x", "y", "z")) == ["s1 (x)", "s2 (y)", "s3 (z)"]
+    assert rec_mod.switching_labels(1, ("a", "b"), ("x", "y")) == ["s1"]

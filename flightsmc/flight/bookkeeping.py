@@ -73,6 +73,11 @@ class FlightRun:
     position_limited: np.ndarray | None = None
     rate_limited: np.ndarray | None = None
     units: Mapping[str, str] = field(default_factory=dict)
+    #: The pilot's command per tracked output at the recorded samples (the reference the ideal model is driven with,
+    #: deviation from trim, design units); empty without an ideal model.
+    commands: Mapping[str, np.ndarray] = field(default_factory=dict)
+    #: Rate limit of each input [1/s] (inputs without a finite one are left out).
+    rate_limits: Mapping[str, float] = field(default_factory=dict)
 
     @property
     def stable(self) -> bool:
@@ -91,7 +96,7 @@ class FlightRun:
             demands={n: self.u_demand[:, i] for i, n in enumerate(self.inputs)},
             limits=self.limits, s=self.s, delta=self.delta, flight=self.flight,
             position_ft=self.position_ft, quaternion_xyzw=self.quaternion_xyzw, events=self.events, title=title,
-            units=self.units, metrics=self.metrics,
+            units=self.units, metrics=self.metrics, commands=self.commands, rate_limits=self.rate_limits,
             properties={"flight_point": self.flight_point, **(properties or {})},
             **{key: {} if f is None else {n: f[:, i] for i, n in enumerate(self.inputs)} for key, f in flags.items()},
         )
@@ -138,6 +143,7 @@ class RunBook:
                  every: int) -> None:
         self.triple, self.label, self.T, self.Y_m, self.tracked = triple, label, setup.T, setup.Y_m, setup.tracked
         self.u0, self.lo, self.hi, self.rate = setup.u0, setup.lo, setup.hi, setup.rate
+        self.R_named = {} if setup.model is None else dict(zip(setup.model.tracked, np.asarray(setup.R).T, strict=True))
         self.delta, self.every = float(getattr(law, "delta", gains.get("delta", 0.0))), every
         self.events: list[tuple[float, str, str]] = [(0.0, "INFO", f"start at {label}")]
         self.end_reason = "completed"
@@ -233,7 +239,9 @@ class RunBook:
                          flight_point=self.label, saturation_intervals=limits.intervals(t_end),
                          position_limited=limits.position[ks] if ks.size else np.zeros((0, triple.m), bool),
                          rate_limited=limits.rate[ks] if ks.size else np.zeros((0, triple.m), bool),
-                         units=dict(triple.units))
+                         units=dict(triple.units), commands={n: r[ks] for n, r in self.R_named.items()},
+                         rate_limits={n: float(r) for n, r in zip(triple.inputs, self.rate, strict=True)
+                                      if np.isfinite(r)})
 
 
 def _peak(x: np.ndarray) -> float | None:
