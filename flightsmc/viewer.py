@@ -21,7 +21,7 @@ from pathlib import Path
 from .errors import FlightSmcError
 
 __all__ = ["spawn_viewer", "display_available", "viewer_command", "view_recordings", "read_layout",
-           "layout_blueprint_file", "screenshot", "screenshot_prerequisites", "ViewerError"]
+           "layout_blueprint_file", "without_blueprint", "screenshot", "screenshot_prerequisites", "ViewerError"]
 
 #: Address the viewer's server listens on.
 BIND = "127.0.0.1"
@@ -38,10 +38,13 @@ def display_available() -> bool:
 
 def viewer_command(paths: Sequence[str | Path], *, blueprint: str | Path | None = None,
                    exe: str = "rerun", port: int | None = None) -> list[str]:
-    """The ``rerun`` command line that opens ``paths`` (and a ``.rbl`` blueprint) bound to 127.0.0.1, on ``port``
-    when given (Rerun's own default, 9876, hands the files to whatever already listens there)."""
-    return [exe, "--bind", BIND, *(["--port", str(port)] if port is not None else []), *map(str, paths),
-            *([str(blueprint)] if blueprint else [])]
+    """The ``rerun`` command line that opens a ``.rbl`` blueprint and ``paths`` bound to 127.0.0.1, on ``port``
+    when given (Rerun's own default, 9876, hands the files to whatever already listens there).
+
+    The blueprint comes first: measured with rerun 0.41, a ``.rbl`` given after the recordings is not applied.
+    """
+    return [exe, "--bind", BIND, *(["--port", str(port)] if port is not None else []),
+            *([str(blueprint)] if blueprint else []), *map(str, paths)]
 
 
 def free_port() -> int:
@@ -119,6 +122,30 @@ def layout_blueprint_file(paths: Sequence[str | Path], out: str | Path) -> Path 
     return Path(out)
 
 
+def without_blueprint(path: str | Path, out: str | Path) -> Path:
+    """Copy the recording ``path`` to ``out`` without the default blueprint it embeds (same recording id, name,
+    properties and data).
+
+    Measured with rerun 0.41: a default blueprint embedded in any of several recordings opened together
+    displaces the blueprint of the folder (the last-loaded file's wins), so ``flightsmc view`` opens copies.
+    """
+    import rerun as rr
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(str(path))
+    entries = reader.recordings()
+    if not entries:
+        raise ViewerError(f"{path}: holds no recording; write it again, or remove it from the folder")
+    entry = entries[0]
+    rec = rr.RecordingStream(entry.application_id, recording_id=entry.recording_id, send_properties=False)
+    try:
+        rec.save(str(out))
+        rec.send_chunks(reader.stream(store=entry))
+    finally:
+        rec.disconnect()
+    return Path(out)
+
+
 def _recordings(directory: str | Path) -> list[Path]:
     directory = Path(directory)
     if not directory.is_dir():
@@ -134,6 +161,10 @@ def _recordings(directory: str | Path) -> list[Path]:
 def view_recordings(directory: str | Path) -> bool:
     """Open every ``.rrd`` of ``directory`` in one viewer with one blueprint (the recordings' layouts
     merged); print one line on how to open them when there is no display.
+
+    The viewer gets the blueprint first and then copies of the recordings without their own default
+    blueprints (:func:`without_blueprint`), which would displace it; other files of the folder (the
+    scenario's JSON) are not given to it.
 
     Returns
     -------
@@ -162,8 +193,11 @@ def view_recordings(directory: str | Path) -> bool:
     folder = Path(tempfile.mkdtemp(prefix="flightsmc-view-"))
     try:
         blueprint = layout_blueprint_file(paths, folder / "layout.rbl")
+        copies = folder / "recordings"
+        copies.mkdir()
+        opened = [without_blueprint(p, copies / p.name) for p in paths] if blueprint is not None else paths
         port = free_port()
-        _start(viewer_command(paths, blueprint=blueprint, exe=exe, port=port), remove_after=folder)
+        _start(viewer_command(opened, blueprint=blueprint, exe=exe, port=port), remove_after=folder)
     except BaseException:
         shutil.rmtree(folder, ignore_errors=True)
         raise

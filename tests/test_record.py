@@ -299,7 +299,8 @@ def test_a_law_without_a_sliding_variable_gets_no_sliding_panels(tmp_path):
 def test_viewer_is_bound_to_localhost_on_a_port_of_its_own(monkeypatch, tmp_path, capsys):
     """Bound to 127.0.0.1 and started on a free port: Rerun's default port would hand the recording to whatever
     already listens on 9876."""
-    assert viewer_command(["a.rrd"], blueprint="b.rbl", exe="rerun") == ["rerun", "--bind", BIND, "a.rrd", "b.rbl"]
+    # the blueprint first: rerun 0.41 does not apply a .rbl given after the recordings
+    assert viewer_command(["a.rrd"], blueprint="b.rbl", exe="rerun") == ["rerun", "--bind", BIND, "b.rbl", "a.rrd"]
     assert BIND == "127.0.0.1"
     started = []
     monkeypatch.setenv("DISPLAY", ":0")
@@ -335,9 +336,9 @@ def test_view_opens_every_recording_with_one_blueprint(monkeypatch, tmp_path, wr
     assert view_recordings(tmp_path)
     cmd, folder = _viewer_argv(started[0])
     assert cmd[1:3] == ["--bind", "127.0.0.1"] and cmd[3] == "--port" and int(cmd[4]) > 0
-    assert cmd[5:7] == [str(tmp_path / "a.rrd"), str(tmp_path / "b.rrd")]
-    assert cmd[7].endswith(".rbl") and len(cmd) == 8
-    assert Path(cmd[7]).parent == folder and Path(cmd[7]).stat().st_size > 0
+    assert cmd[5].endswith(".rbl") and len(cmd) == 8  # the blueprint first, then blueprint-free copies
+    assert Path(cmd[5]).parent == folder and Path(cmd[5]).stat().st_size > 0
+    assert [Path(c).name for c in cmd[6:8]] == ["a.rrd", "b.rrd"] and Path(cmd[6]).parent == folder / "recordings"
     shutil.rmtree(folder)
 
 
