@@ -414,7 +414,7 @@ def _blueprint(runs: Sequence[RecordedRun], diffs: Mapping[str, Mapping[str, Any
         tabs.append(rrb.Vertical(*[rrb.Horizontal(*views[i:i + 3]) for i in range(0, len(views), 3)],
                                  name="flight data"))
     summary = rrb.TextDocumentView(origin="/summary", name="summary: which run tracks better, what it costs")
-    main = rrb.Vertical(rrb.Tabs(*tabs, active_tab=0), summary, row_shares=[3, 1]) if tabs else summary
+    main = rrb.Horizontal(rrb.Tabs(*tabs, active_tab=0), summary, column_shares=[3, 1]) if tabs else summary
     return rrb.Blueprint(main, rrb.TimePanel(state="collapsed"), collapse_panels=True)
 
 

@@ -215,3 +215,42 @@ def test_view_feeds_the_viewer_only_recordings_without_their_own_blueprint_and_t
         (entry,) = RrdReader(copy).recordings()
         assert entry.recording_id == Path(original).stem
     shutil.rmtree(Path(files[0]).parent)
+
+
+def test_the_difference_interpolates_between_samples_of_another_time_base(tmp_path):
+    """B on a grid offset by half a period: B - A is B's linear interpolation minus A."""
+    a_run, b_run = flight_run(gain=8.0, n=101), flight_run(gain=2.0, n=100, t0=T / 2)
+    for name, run in (("a", a_run), ("b", b_run)):
+        write_recording(tmp_path / f"{name}.rrd", run.record(name, {"method": name, "flight_point": "p"}))
+    from flightsmc.compare import differences
+
+    a, b = read_run(tmp_path / "a.rrd"), read_run(tmp_path / "b.rrd")
+    t, d = differences(a, b)["theta"]
+    inside = (a_run.t >= b_run.t[0]) & (a_run.t <= b_run.t[-1])
+    np.testing.assert_allclose(t, a_run.t[inside], atol=1e-9)
+    expected = np.interp(a_run.t[inside], b_run.t, b_run.y[:, 0]) - a_run.y[inside, 0]
+    np.testing.assert_allclose(d, expected * DEG, rtol=0, atol=1e-9)  # times are whole nanoseconds in the file
+
+
+
+@pytest.mark.viewer
+@pytest.mark.slow
+def test_the_comparison_shows_both_runs_traces_in_one_panel(compared, tmp_path):
+    """The real viewer (Xvfb, software Vulkan) draws the tracking panel with both runs' colours."""
+    from flightsmc.compare import RUN_COLOURS
+    from flightsmc.viewer import screenshot, screenshot_prerequisites
+
+    missing = screenshot_prerequisites()
+    if missing:
+        pytest.skip(f"no headless viewer here: {missing}")
+    from PIL import Image
+
+    path, *_ = compared
+    png = screenshot([path], tmp_path / "compare.png", size=(1920, 1080), timeout_s=240.0)
+    rgb = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    h, w, _ = rgb.shape
+    panel = rgb[int(0.08 * h):int(0.38 * h), int(0.02 * w):int(0.7 * w)]  # the first tracking panel: theta
+    area = panel.shape[0] * panel.shape[1] / 1e6
+    for colour in RUN_COLOURS[:2]:
+        near = np.abs(panel - np.array(colour)).sum(axis=-1) < 40
+        assert np.count_nonzero(near) > 500 * area, colour
