@@ -254,3 +254,29 @@ def test_the_comparison_shows_both_runs_traces_in_one_panel(compared, tmp_path):
     for colour in RUN_COLOURS[:2]:
         near = np.abs(panel - np.array(colour)).sum(axis=-1) < 40
         assert np.count_nonzero(near) > 500 * area, colour
+
+
+@pytest.mark.jsbsim
+def test_two_seconds_of_the_f16_smc_and_lqg_compared(tmp_path):
+    """Flown by the real runner: the command and the rate limits reach the recordings, and compare holds both."""
+    from flightsmc.flight.closed_loop import Command, FlightConfig, fly
+    from flightsmc.flight.linearise import linearise
+    from flightsmc.flight.trim import trim
+    from flightsmc.methods import design
+
+    tp = trim("f16", "mach=0.30,alt_ft=5000")
+    triple = linearise(tp, "longitudinal_att")
+    cfg = FlightConfig(duration_s=2.0, commands=(Command("theta", "step", 0.02, start_s=0.5),), tracked=("theta", "V"))
+    paths = []
+    for method, options in (("static", {"region": "re_max=-1,abs_max=10", "delta": 0.3}), ("lqg", {})):
+        run = fly(design(triple, method, **options), tp, cfg)
+        assert set(run.commands) == {"theta", "V"} and run.commands["theta"][-1] == pytest.approx(0.02)
+        assert set(run.rate_limits) == set(run.inputs) and all(r > 0 for r in run.rate_limits.values())
+        paths.append(write_recording(tmp_path / f"{method}.rrd", run.record(method, {"method": method})))
+    path, runs = write_comparison(paths, tmp_path / "compare.rrd")
+    series = read_series(path)
+    assert [r.name for r in runs] == ["static · mach=0.3,alt_ft=5000", "lqg · mach=0.3,alt_ft=5000"]
+    for run in runs:
+        assert f"/runs/{run.part}/outputs/theta/command" in series
+        assert f"/runs/{run.part}/inputs/throttle/rate_max" in series
+    assert f"/differences/theta/{runs[1].part}" in series
