@@ -40,7 +40,7 @@ from .record import (
 )
 
 __all__ = ["COMPARE_APPLICATION_ID", "CompareError", "RecordedRun", "read_run", "recordings_of", "run_name",
-           "differences", "summary_table", "write_comparison"]
+           "Difference", "differences", "summary_table", "comparison_blueprint", "write_comparison"]
 
 #: Application id of comparison recordings (a run's is :data:`flightsmc.record.APPLICATION_ID`).
 COMPARE_APPLICATION_ID = "flightsmc-compare"
@@ -97,9 +97,11 @@ class RecordedRun:
         return re.sub(r"[^A-Za-z0-9_.-]+", "_", self.name).strip("_") or "run"
 
     def outputs(self) -> list[str]:
+        """Names of the outputs recorded (``outputs/<y>/...``), in recorded order."""
         return _children(self.series, "outputs")
 
     def inputs(self) -> list[str]:
+        """Names of the inputs recorded (``inputs/<u>/...``), in recorded order."""
         return _children(self.series, "inputs")
 
     def tracked(self) -> list[str]:
@@ -325,21 +327,50 @@ def _range(arrays: Iterable[np.ndarray], rows: int) -> tuple[float, float, int]:
 
 @dataclass(frozen=True)
 class _Plot:
-    """One comparison plot: its name and the (source path, run) pairs it overlays."""
+    """One comparison plot: its name and the entity paths (``runs/<run>/...``) it overlays."""
 
     name: str
-    key: str
     paths: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Difference:
+    """B - A of one output (``differences/<output>/<run>``).
+
+    Attributes
+    ----------
+    output : str
+    part : str
+        B's entity-path part (:attr:`RecordedRun.part`).
+    name : str
+        ``<B> - <A>``.
+    unit : str
+    colour : tuple of int
+        B's colour.
+    t, values : (K,) ndarray
+        :func:`differences`.
+    """
+
+    output: str
+    part: str
+    name: str
+    unit: str
+    colour: tuple[int, ...]
+    t: np.ndarray
+    values: np.ndarray
+
+    @property
+    def path(self) -> str:
+        return f"differences/{self.output}/{self.part}"
 
 
 def _overlay(runs: Sequence[RecordedRun], name: str, leaves: Sequence[str]) -> _Plot | None:
     """The plot of ``leaves`` (source paths) of every run that has them; None when no run has any."""
     paths = tuple(f"runs/{run.part}/{leaf}" for run in runs for leaf in leaves if leaf in run.series)
-    return _Plot(name, leaves[0], paths) if paths else None
+    return _Plot(name, paths) if paths else None
 
 
-def _write(rec: rr.RecordingStream, runs: Sequence[RecordedRun], diffs: Mapping[str, Mapping[str, Any]],
-           text: str) -> None:
+def _write(rec: rr.RecordingStream, runs: Sequence[RecordedRun], diffs: Sequence[Difference], text: str) -> None:
     rec.send_recording_name("compare: " + " vs ".join(run.name for run in runs))
     rec.send_property("compare", rr.AnyValues(runs=json.dumps([{"name": r.name, "path": str(r.path),
                                                                 "title": r.title} for r in runs])))
@@ -356,11 +387,10 @@ def _write(rec: rr.RecordingStream, runs: Sequence[RecordedRun], diffs: Mapping[
             rec.log(f"runs/{run.part}/{path}", rr.SeriesLines(names=f"{run.name}: {label}", colors=[shade],
                                                               widths=width), static=True)
             send_series(rec, f"runs/{run.part}/{path}", t, v)
-    for y, per_run in diffs.items():
-        for part, (name, unit, colour, (t, v)) in per_run.items():
-            rec.log(f"differences/{y}/{part}", rr.SeriesLines(names=f"{y}: {name} [{unit}]", colors=[colour],
-                                                               widths=1.5), static=True)
-            send_series(rec, f"differences/{y}/{part}", t, v)
+    for d in diffs:
+        rec.log(d.path, rr.SeriesLines(names=f"{d.output}: {d.name} [{d.unit}]", colors=[d.colour], widths=1.5),
+                static=True)
+        send_series(rec, d.path, d.t, d.values)
 
 
 def _view(plot: _Plot, runs_series: Mapping[str, np.ndarray], height_pt: float) -> rrb.TimeSeriesView:
@@ -369,9 +399,13 @@ def _view(plot: _Plot, runs_series: Mapping[str, np.ndarray], height_pt: float) 
                             height_pt=height_pt)
 
 
-def _blueprint(runs: Sequence[RecordedRun], diffs: Mapping[str, Mapping[str, Any]]) -> rrb.Blueprint:
+def comparison_blueprint(runs: Sequence[RecordedRun],
+                         diffs: Sequence[Difference] = ()) -> rrb.Blueprint:
+    """Tabs of overlays (tracking: command, ideal and measured over the error; differences; actuators: applied
+    and rate against their limits; ‖s‖/δ; flight data), each on a y range fixed across the runs, beside the
+    summary table."""
     values = {f"runs/{run.part}/{p}": v for run in runs for p, (_, v) in run.series.items()}
-    values |= {f"differences/{y}/{part}": d[3][1] for y, per in diffs.items() for part, d in per.items()}
+    values |= {d.path: d.values for d in diffs}
     outputs = list(dict.fromkeys(y for run in runs for y in run.tracked()))
     inputs = list(dict.fromkeys(u for run in runs for u in run.inputs()))
     unit_of = {y: next(run.unit(f"outputs/{y}/measured") for run in runs if f"outputs/{y}/measured" in run.series)
@@ -386,11 +420,14 @@ def _blueprint(runs: Sequence[RecordedRun], diffs: Mapping[str, Mapping[str, Any
                if any(pair)]
     if columns:
         tabs.append(rrb.Horizontal(*columns, name="tracking"))
-    if diffs:
-        diff_views = [time_series_view("/", f"{y}: B - A [{unit_of.get(y, '-')}]",
-                                       contents=[f"/differences/{y}/{part}" for part in per],
-                                       plot=_range([values[f"differences/{y}/{part}"] for part in per], len(per)),
-                                       height_pt=h) for y, per in diffs.items()]
+    by_output: dict[str, list[Difference]] = {}
+    for d in diffs:
+        by_output.setdefault(d.output, []).append(d)
+    if by_output:
+        diff_views = [time_series_view("/", f"{y}: B - A (A: {runs[0].name}) [{ds[0].unit}]",
+                                       contents=[f"/{d.path}" for d in ds],
+                                       plot=_range([d.values for d in ds], len(ds)), height_pt=h)
+                      for y, ds in by_output.items()]
         tabs.append(rrb.Vertical(*diff_views, name="differences"))
     actuators = []
     for u in inputs:
@@ -438,13 +475,11 @@ def write_comparison(paths: Iterable[str | Path], out: str | Path) -> tuple[Path
     runs = _unique([read_run(f) for f in files])
     if not any(run.series for run in runs):
         raise CompareError("none of the recordings holds a time series: nothing to compare")
-    diffs: dict[str, dict[str, Any]] = {}
     a = runs[0]
-    for i, b in enumerate(runs[1:], start=1):
-        for y, td in differences(a, b).items():
-            unit = a.unit(f"outputs/{y}/measured")
-            diffs.setdefault(y, {})[b.part] = (f"{b.name} - {a.name}", unit, RUN_COLOURS[i % len(RUN_COLOURS)], td)
+    diffs = [Difference(y, b.part, f"{b.name} - {a.name}", a.unit(f"outputs/{y}/measured"),
+                        RUN_COLOURS[i % len(RUN_COLOURS)], t, v)
+             for i, b in enumerate(runs[1:], start=1) for y, (t, v) in differences(a, b).items()]
     text = summary_table(runs)
-    path = save_atomically(out, COMPARE_APPLICATION_ID, _blueprint(runs, diffs),
+    path = save_atomically(out, COMPARE_APPLICATION_ID, comparison_blueprint(runs, diffs),
                            lambda rec: _write(rec, runs, diffs, text))
     return path, runs

@@ -154,7 +154,7 @@ def test_the_summary_names_both_runs_and_their_figures(compared):
 
 def test_every_overlay_has_a_fixed_y_range_shared_by_the_runs(compared):
     path, runs, *_ = compared
-    from flightsmc.compare import _blueprint
+    from flightsmc.compare import comparison_blueprint
 
     views = []
 
@@ -164,7 +164,7 @@ def test_every_overlay_has_a_fixed_y_range_shared_by_the_runs(compared):
         for sub in getattr(part, "contents", None) or ():
             walk(sub)
 
-    walk(_blueprint(runs, {}).root_container)
+    walk(comparison_blueprint(runs).root_container)
     theta = next(v for v in views if str(v.name).startswith("theta [deg]"))
     assert "ScalarAxis" in theta.properties  # a fixed range, not Rerun's automatic one
     assert len(views) >= 2 + 2 * 2 + 1 + 2  # theta and its error, two inputs and rates, ||s||/delta, flight
