@@ -143,7 +143,9 @@ class RunBook:
                  every: int) -> None:
         self.triple, self.label, self.T, self.Y_m, self.tracked = triple, label, setup.T, setup.Y_m, setup.tracked
         self.u0, self.lo, self.hi, self.rate = setup.u0, setup.lo, setup.hi, setup.rate
-        self.R_named = {} if setup.model is None else dict(zip(setup.model.tracked, np.asarray(setup.R).T, strict=True))
+        #: The pilot's command per tracked output at every step (setup.R's columns follow the ideal model's outputs).
+        self._reference = {} if setup.model is None else dict(zip(setup.model.tracked, np.asarray(setup.R).T,
+                                                                  strict=True))
         self.delta, self.every = float(getattr(law, "delta", gains.get("delta", 0.0))), every
         self.events: list[tuple[float, str, str]] = [(0.0, "INFO", f"start at {label}")]
         self.end_reason = "completed"
@@ -239,7 +241,7 @@ class RunBook:
                          flight_point=self.label, saturation_intervals=limits.intervals(t_end),
                          position_limited=limits.position[ks] if ks.size else np.zeros((0, triple.m), bool),
                          rate_limited=limits.rate[ks] if ks.size else np.zeros((0, triple.m), bool),
-                         units=dict(triple.units), commands={n: r[ks] for n, r in self.R_named.items()},
+                         units=dict(triple.units), commands={n: r[ks] for n, r in self._reference.items()},
                          rate_limits={n: float(r) for n, r in zip(triple.inputs, self.rate, strict=True)
                                       if np.isfinite(r)})
 
