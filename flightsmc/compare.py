@@ -136,7 +136,8 @@ def run_name(properties: Mapping[str, Any], title: str) -> str:
 
 
 def recordings_of(paths: Iterable[str | Path]) -> list[Path]:
-    """The ``.rrd`` files of ``paths`` (a folder gives its ``*.rrd``, sorted; other files in it are ignored).
+    """The ``.rrd`` files of ``paths`` (a folder gives its ``*.rrd``, sorted; other files in it and comparisons
+    written there before are ignored).
 
     Raises
     ------
@@ -146,7 +147,7 @@ def recordings_of(paths: Iterable[str | Path]) -> list[Path]:
     out: list[Path] = []
     for p in map(Path, paths):
         if p.is_dir():
-            out += sorted(p.glob("*.rrd"))
+            out += [f for f in sorted(p.glob("*.rrd")) if not _is_comparison(f)]
         elif p.is_file() and p.suffix == ".rrd":
             out.append(p)
         elif p.exists():
@@ -157,6 +158,17 @@ def recordings_of(paths: Iterable[str | Path]) -> list[Path]:
         raise CompareError("no .rrd recordings to compare; give the recordings `flightsmc fly` or a scenario "
                            "wrote, or their folders")
     return out
+
+
+def _is_comparison(path: Path) -> bool:
+    """Whether ``path`` is a recording :func:`write_comparison` wrote (its application id); an unreadable file is
+    left for :func:`read_run` to report."""
+    from rerun.chunk import RrdReader
+
+    try:
+        return any(e.application_id == COMPARE_APPLICATION_ID for e in RrdReader(str(path)).recordings())
+    except (OSError, ValueError, RuntimeError):
+        return False
 
 
 def read_run(path: str | Path) -> RecordedRun:

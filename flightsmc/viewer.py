@@ -181,7 +181,7 @@ def view_recordings(directory: str | Path) -> bool:
     if not display_available():
         print(f"flightsmc view: no display here (DISPLAY and WAYLAND_DISPLAY are unset); open the {len(paths)} "
               f"recording(s) elsewhere with `rerun --bind {BIND} {pattern}` or `rerun --web-viewer --bind {BIND} "
-              f"{pattern}`")
+              f"{pattern}`, or write them into one with `flightsmc compare {directory}`")
         return False
     exe = shutil.which("rerun")
     if exe is None:

@@ -181,6 +181,14 @@ def test_compare_takes_folders_and_ignores_their_json(folder, tmp_path, capsys):
     assert main(["compare", str(tmp_path / "missing")]) == 2
     assert "no such file or folder" in capsys.readouterr().err
     assert main(["compare", str(out / "smc.rrd"), "-o", str(out / "smc.rrd")]) == 2
+    capsys.readouterr()
+    again = tmp_path / "again"
+    again.mkdir()
+    for name in ("smc.rrd", "lqg.rrd"):
+        shutil.copy(out / name, again / name)
+    assert main(["compare", str(again), "-o", str(again / "compare.rrd")]) == 0
+    assert main(["compare", str(again), "-o", str(again / "compare.rrd")]) == 0  # its own output is not a run
+    assert "2 run(s)" in capsys.readouterr().out.splitlines()[-1]
 
 
 def test_a_corrupt_recording_is_a_compare_error(tmp_path):
