@@ -49,11 +49,9 @@ COMPARE_APPLICATION_ID = "flightsmc-compare"
 RUN_COLOURS = ((110, 180, 255), (255, 170, 60), (140, 230, 120), (240, 110, 200), (190, 160, 255), (90, 220, 210))
 _COMMAND = (235, 235, 235)
 _LIMIT = (255, 90, 90)
-_RATE_LIMIT = (255, 150, 60)
 
-#: Limit and reference lines: drawn in their own colour, not the run's.
-_LINES = {"min": _LIMIT, "max": _LIMIT, "rate_min": _RATE_LIMIT, "rate_max": _RATE_LIMIT, "one": _LIMIT,
-          "command": _COMMAND}
+#: Limit and reference lines: drawn in their own colour, not a run's, and shown once when the runs share them.
+_LINES = {"min": _LIMIT, "max": _LIMIT, "rate_min": _LIMIT, "rate_max": _LIMIT, "one": _LIMIT, "command": _COMMAND}
 
 
 class CompareError(FlightSmcError):
@@ -377,9 +375,27 @@ class Difference:
 
 
 def _overlay(runs: Sequence[RecordedRun], name: str, leaves: Sequence[str]) -> _Plot | None:
-    """The plot of ``leaves`` (source paths) of every run that has them; None when no run has any."""
-    paths = tuple(f"runs/{run.part}/{leaf}" for run in runs for leaf in leaves if leaf in run.series)
-    return _Plot(name, paths) if paths else None
+    """The plot of ``leaves`` (source paths) of every run that has them, a limit or reference line (:data:`_LINES`)
+    only from the first run that has it as it is; None when no run has any."""
+    paths = []
+    for i, run in enumerate(runs):
+        for leaf in leaves:
+            if leaf not in run.series:
+                continue
+            if leaf.rsplit("/", 1)[-1] in _LINES and any(
+                    leaf in other.series and _same(other.series[leaf], run.series[leaf]) for other in runs[:i]):
+                continue
+            paths.append(f"runs/{run.part}/{leaf}")
+    return _Plot(name, tuple(paths)) if paths else None
+
+
+def _same(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> bool:
+    """Whether two lines coincide where both are drawn (a limit is two points at the ends of its run)."""
+    (ta, va), (tb, vb) = a, b
+    if va.size == 2 and vb.size == 2:
+        return bool(np.array_equal(va, vb))
+    common = np.intersect1d(np.round(ta, 6), np.round(tb, 6))
+    return bool(common.size) and np.allclose(_at(ta, va, common), _at(tb, vb, common), rtol=0, atol=1e-12)
 
 
 def _write(rec: rr.RecordingStream, runs: Sequence[RecordedRun], diffs: Sequence[Difference], text: str) -> None:
