@@ -65,3 +65,20 @@ def test_a_rate_off_the_frames_is_refused_before_any_output(at_40_hz, tmp_path, 
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "not a whole number of JSBSim frames" in err and "120 Hz or 60 Hz" in err, err
     assert not out.exists()
+
+
+@pytest.mark.jsbsim
+def test_the_export_follows_the_reference_the_python_runner_builds(at_40_hz):
+    """The exported ideal model was lqr_ideal_model alone, without the command lag the Python runner puts in front
+    of it: one function (default_ideal_model) now builds both, so the system carries the lagged model's states."""
+    from flightsmc.flight.aircraft import load_aircraft
+    from flightsmc.flight.closed_loop import Command, FlightConfig, default_ideal_model
+    from flightsmc.flight.jsbsim_export import system_xml
+
+    d, _ = at_40_hz
+    tracked = ("theta", "V")
+    model = default_ideal_model(d.plant, FlightConfig(commands=tuple(Command(o) for o in tracked), tracked=tracked),
+                                load_aircraft("f16"), tracked)
+    system = system_xml(d, "f16", "longitudinal_att", tracked=tracked)
+    assert len(system.props["xm"]) == model.A_m.shape[0] > d.plant.n  # the lag adds a state per tracked output
+    assert system.props["ref"] == ["flightsmc/longitudinal_att/ref/theta", "flightsmc/longitudinal_att/ref/V"]

@@ -365,8 +365,9 @@ def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, con
     u0, y0 : sequence of float, optional
         The trim the deviations are taken about (default: the design's operating point).
     ideal_model : "lqr", IdealModel or None
-        ``"lqr"``: :func:`~flightsmc.ideal_model.lqr_ideal_model` of the triple as the Python
-        runner builds it (inputs weighted by a quarter of their range); ``None``: regulation only.
+        ``"lqr"``: the reference the Python runner builds for commands on ``tracked``
+        (:func:`~flightsmc.flight.closed_loop.default_ideal_model`: the LQR ideal model, inputs weighted by a
+        quarter of their range, seen through the command lag); ``None``: regulation only.
     tracked : sequence of str, optional
         Outputs the reference commands (default: the first m outputs).
     prefix : str, optional
@@ -386,7 +387,7 @@ def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, con
         On a design that does not fit the aircraft or channel, wrong matrix sizes, an unsupported
         method, or invalid options.
     """
-    from ..ideal_model import IdealModel, lqr_ideal_model
+    from ..ideal_model import IdealModel
 
     ac = load_aircraft(aircraft)
     _check_fits(design, ac, channel)
@@ -416,11 +417,13 @@ def system_xml(design: SMCDesign, aircraft: str | Aircraft, channel: str, *, con
                           f"write; choose a folder of your own, e.g. flightsmc/{safe_property_name(ch.name)}")
 
     model = None
-    if ideal_model == "lqr":
-        if tracked is None:
-            tracked = tuple(triple.outputs[: triple.m])
-        model = lqr_ideal_model(triple, tuple(tracked), input_scale={
-            n: 0.25 * (ac.inputs[n].max - ac.inputs[n].min) for n in triple.inputs})
+    if ideal_model == "lqr":  # the Python runner's own reference for these outputs, command lag included
+        from .closed_loop import default_ideal_model
+        from .config import Command, FlightConfig
+
+        tracked = tuple(triple.outputs[: triple.m]) if tracked is None else tuple(tracked)
+        model = default_ideal_model(triple, FlightConfig(commands=tuple(Command(o) for o in tracked),
+                                                         tracked=tracked), ac, tracked)
     elif isinstance(ideal_model, IdealModel):
         model = ideal_model
         if model.C.shape[0] != triple.p or model.L_x.shape[0] != triple.m:
