@@ -234,3 +234,7 @@ def test_limit_events_merge_flickers():
                    inputs=("throttle",), lo=np.array([-0.2]), hi=np.array([0.8]), rate_per_s=np.array([1.0]))
     assert [round(e[0], 3) for e in log.events()] == [round(10 * T, 3), round(90 * T, 3)]
     assert len(log.events(merge_s=0.0)) == 3
+    # Each episode says how long it lasted and how many steps it held: steps 10-29 (19 held), then 90-99 (10).
+    texts = [e[2] for e in log.events()]
+    assert f"rate-limited at 1/s for {20 * T:.3g} s (19 step(s))" in texts[0], texts
+    assert f"for {10 * T:.3g} s (10 step(s))" in texts[1], texts

@@ -101,22 +101,28 @@ class LimitLog:
         return tuple(sorted(out, key=lambda x: x[1]))
 
     def events(self, *, merge_s: float = EVENT_MERGE_S) -> list[tuple[float, str, str]]:
-        """A warning each time an input starts being held by a position or a rate limit; a limit that lets go
-        for less than ``merge_s`` [s] and clips again continues its stretch (no event for each flicker)."""
+        """A warning for each episode of an input held by a position or a rate limit, with its duration and the
+        steps it held; a limit that lets go for less than ``merge_s`` [s] and clips again continues its episode
+        (no event for each flicker)."""
         ev = []
+        step = float(self.t[1] - self.t[0]) if self.t.size > 1 else 0.0
         for i, name in enumerate(self.inputs):
             lo, hi, r = self.lo[i], self.hi[i], self.rate_per_s[i]
             for kind, flags in (("position", self.position[:, i]), ("rate", self.rate[:, i])):
                 edges = np.flatnonzero(np.diff(np.concatenate([[False], flags, [False]]).astype(int)))
-                starts, ends = edges[::2], edges[1::2]
-                keep = [k for j, k in enumerate(starts)
-                        if j == 0 or self.t[k] - self.t[ends[j - 1] - 1] >= merge_s]
-                for k in keep:
-                    d = self.demand[k, i]
-                    if kind == "position":
-                        text = (f"{name} at its position limit: demand {d:+.3g} outside [{lo:+.3g}, {hi:+.3g}] "
-                                "(deviation from trim)")
+                episodes: list[list[int]] = []  # [first step, one past the last step, steps held]
+                for a, b in zip(edges[::2], edges[1::2], strict=True):
+                    if episodes and self.t[a] - self.t[episodes[-1][1] - 1] < merge_s:
+                        episodes[-1][1], episodes[-1][2] = b, episodes[-1][2] + (b - a)
                     else:
-                        text = f"{name} rate-limited at {r:g}/s (demand {d:+.3g}, deviation from trim)"
-                    ev.append((float(self.t[k]), "WARN", text))
+                        episodes.append([a, b, b - a])
+                for a, b, held in episodes:
+                    d = self.demand[a, i]
+                    lasting = f"for {float(self.t[b - 1] - self.t[a]) + step:.3g} s ({held} step(s))"
+                    if kind == "position":
+                        text = (f"{name} at its position limit {lasting}: demand {d:+.3g} outside "
+                                f"[{lo:+.3g}, {hi:+.3g}] (deviation from trim)")
+                    else:
+                        text = f"{name} rate-limited at {r:g}/s {lasting} (demand {d:+.3g}, deviation from trim)"
+                    ev.append((float(self.t[a]), "WARN", text))
         return sorted(ev, key=lambda e: e[0])
