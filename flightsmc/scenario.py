@@ -318,8 +318,13 @@ def design_scenario(spec: ScenarioSpec, *, method: str | None = None,
 def run_scenario(spec: ScenarioSpec, *, out: Path, duration_s: float | None = None, seed: int = 0,
                  flight_points: Sequence[str] | None = None, quiet: bool = False,
                  controller: str = "python", method: str | None = None,
-                 backlash_compensation: bool = True) -> dict[str, Any]:
+                 backlash_compensation: bool = True, others: Sequence[str | Path] = (),
+                 free_axes: bool = False) -> dict[str, Any]:
     """Design and fly a scenario; write recordings, metrics and the summary into ``out``.
+
+    ``others`` are design files of the aircraft's other channels flown beside the scenario's design
+    (:func:`designs_beside`); the inputs no design flies are held unless ``free_axes``
+    (:mod:`flightsmc.flight.axes`).
 
     ``controller="jsbsim-xml"`` flies the design exported as a JSBSim system; ``method`` replaces
     the scenario's design method (its design options are kept where that method takes them);
@@ -342,6 +347,12 @@ def run_scenario(spec: ScenarioSpec, *, out: Path, duration_s: float | None = No
 
     if not 0 < duration <= MAX_DURATION_S:
         raise SimulationError(f"--duration must be > 0 and <= {MAX_DURATION_S:g} s, got {duration}")
+    if others:
+        from .flight.aircraft import load_aircraft
+
+        beside = designs_beside(others, load_aircraft(spec.aircraft), spec.controller_hz)  # before any output
+    else:
+        beside = []
     with output_folder(out) as out:
         t0 = time.perf_counter()
         ac, tp_design, triple, design = design_scenario(spec, method=method, say=say)
@@ -355,9 +366,10 @@ def run_scenario(spec: ScenarioSpec, *, out: Path, duration_s: float | None = No
         trims = [tp_design if point == spec.design_point else trim(ac, point) for point in points]
         base = FlightConfig(duration_s=duration, controller_hz=spec.controller_hz, commands=spec.commands,
                             tracked=spec.tracked, turbulence=spec.turbulence,
-                            backlash_compensation=backlash_compensation)
+                            backlash_compensation=backlash_compensation, free_axes=free_axes)
         rows = fly_points(design, ac, trims, base, out=out, name=spec.name, seed=seed, controller=controller,
-                          say=say)
+                          say=say, others=beside)
+        say(f"[{spec.name}] other axes: {rows[0]['other_axes']}")
         summary = {"scenario": spec.name, "aircraft": ac.name, "channel": spec.channel,
                    "design_point": spec.design_point, "method": design.method, "seed": seed,
                    "unmet_requirements": unmet(design.robustness),
@@ -444,6 +456,10 @@ def scenario_main(spec: ScenarioSpec, doc: str, argv: Sequence[str] | None = Non
                         help="write inputs with a catalogue backlash as they are (default: through its inverse)")
     parser.add_argument("--aircraft", metavar="FILE",
                         help=f"the aircraft's catalogue file (default: {spec.aircraft!r} found by name)")
+    parser.add_argument("--with", dest="others", action="append", default=[], metavar="DESIGN",
+                        help="a design file of another channel of the aircraft, flown beside (repeatable)")
+    parser.add_argument("--free-axes", dest="free_axes", action="store_true",
+                        help="leave the inputs no design flies at trim (default: held by their channel's LQG)")
     args = parser.parse_args(argv)
     if args.aircraft:
         spec = replace(spec, aircraft=args.aircraft)
@@ -451,7 +467,8 @@ def scenario_main(spec: ScenarioSpec, doc: str, argv: Sequence[str] | None = Non
         points = [p.strip() for p in args.points.split(";") if p.strip()] if args.points else None
         summary = run_scenario(spec, out=args.out, duration_s=args.duration, seed=args.seed, flight_points=points,
                                controller=args.controller, method=args.method,
-                               backlash_compensation=args.backlash_compensation)
+                               backlash_compensation=args.backlash_compensation, others=args.others,
+                               free_axes=args.free_axes)
     except FlightSmcError as exc:
         print(f"{spec.name}: error: {exc}", file=sys.stderr)
         return 2
@@ -493,6 +510,28 @@ def parse_assignments(text: str | None, option: str) -> dict[str, float]:
     return out
 
 
+def designs_beside(paths: Sequence[str | Path], ac: Any, hz: float, *, mismatch_ok: bool = False
+                   ) -> list[SMCDesign]:
+    """The design files ``paths`` flown beside another design on aircraft ``ac`` at ``hz``: each made for ``ac``
+    and for one of its channels, and flyable at that rate (:func:`~flightsmc.flight.closed_loop.check_flown_rate`).
+
+    Raises
+    ------
+    DesignError, SimulationError
+        On a file that does not read, a design of another aircraft or channel, or one the rate does not hold.
+    """
+    from .smcdesign import load_design
+
+    beside = [load_design(p) for p in paths]
+    for p, other in zip(paths, beside, strict=True):
+        other_op = other.triple.operating_point
+        if other_op.get("aircraft") != ac.name:
+            raise SimulationError(f"{p}: a design of {other_op.get('aircraft')!r}, flown beside one of {ac.name!r}")
+        ac.check_fits(other.plant, other_op.get("channel"), SimulationError)
+        check_flown_rate(other, hz, mismatch_ok=mismatch_ok)
+    return beside
+
+
 def fly_design_file(path: str | Path, *, points: Sequence[str] | None, out: Path, config: FlightConfig,
                     seed: int = 0, controller: str = "python", quiet: bool = False,
                     aircraft: str | Path | None = None, others: Sequence[str | Path] = ()) -> dict[str, Any]:
@@ -526,13 +565,7 @@ def fly_design_file(path: str | Path, *, points: Sequence[str] | None, out: Path
     hz = design.controller_hz if config.controller_hz is None else config.controller_hz
     frames = controller_frames(hz, ac.dt_s, SimulationError, option="--controller-hz")
     check_flown_rate(design, 1.0 / (frames * ac.dt_s), mismatch_ok=config.plant_mismatch)  # before any output
-    beside = [load_design(p) for p in others]
-    for p, other in zip(others, beside, strict=True):
-        other_op = other.triple.operating_point
-        if other_op.get("aircraft") != ac.name:
-            raise SimulationError(f"{p}: a design of {other_op.get('aircraft')!r}, flown beside one of {ac.name!r}")
-        ac.check_fits(other.plant, other_op.get("channel"), SimulationError)
-        check_flown_rate(other, 1.0 / (frames * ac.dt_s), mismatch_ok=config.plant_mismatch)
+    beside = designs_beside(others, ac, 1.0 / (frames * ac.dt_s), mismatch_ok=config.plant_mismatch)
     say = (lambda *a: None) if quiet else (lambda *a: print(*a, flush=True))
     with output_folder(out) as out:
         name = Path(path).stem

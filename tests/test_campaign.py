@@ -111,8 +111,8 @@ _POINTS = 'points = ["mach=0.3,alt_ft=5000"]'
     (_POINTS, _POINTS + '\nduration_s = "long"', "flight.duration_s must be float, got 'long'"),
     (_POINTS, _POINTS + "\nduration_s = inf", "flight.duration_s must be a finite number, got inf"),
     (_POINTS, _POINTS + "\nlength = 3", "unknown key 'flight.length' (expected one of "
-     "['commands', 'controller', 'controller_hz', 'duration_s', 'grid', 'points', 'properties', 'tracked', "
-     "'turbulence'])"),
+     "['commands', 'controller', 'controller_hz', 'duration_s', 'free_axes', 'grid', 'points', 'properties', "
+     "'tracked', 'turbulence'])"),
     ("runs = 4\n", "runs = 4\n[metrics]\ntracking_scale = 3\n", "[metrics.tracking_scale] must be a table, got int"),
     ("master_seed = 1\n", "", "missing key 'campaign.master_seed'"),
 ])
@@ -451,3 +451,15 @@ def test_controllers_at_a_point_follow_one_reference(tmp_path):
     legacy = cp.load_campaign(_write(tmp_path, _FAIR + '[metrics]\nreference = "design"\n', "l.toml"))
     assert legacy.fingerprint() != c.fingerprint()
     assert cp.prepare_campaign(legacy, tmp_path / "legacy")["references"] == {}
+
+
+def test_a_campaign_holds_the_other_axes_unless_it_says_free_and_the_fingerprint_tells_them_apart(tmp_path):
+    """Rows flown with the lateral axis free (before the default hold) and held are different campaigns: a folder of
+    one is not resumed as the other."""
+    held = cp.load_campaign(_write(tmp_path, _minimal()))
+    text = _minimal().replace('[flight]\npoints = ["mach=0.3,alt_ft=5000"]\n',
+                              '[flight]\npoints = ["mach=0.3,alt_ft=5000"]\nfree_axes = true\n')
+    free = cp.load_campaign(_write(tmp_path, text, "free_campaign.toml"))
+    assert not held.free_axes and free.free_axes
+    assert held.definition()["other_axes"] == "held" and free.definition()["other_axes"] == "free"
+    assert held.fingerprint() != free.fingerprint()

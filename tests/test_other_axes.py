@@ -75,3 +75,29 @@ def test_the_hold_takes_the_channel_that_covers_the_free_inputs_and_measures_mos
     f16 = load_aircraft("f16")
     assert hold_channel(f16, ["aileron", "rudder"]).name == "lateral_full"
     assert hold_channel(f16, ["aileron"]) is None  # every channel with the aileron also has the rudder
+
+
+def test_a_scenario_flies_a_design_of_another_channel_beside_its_own(f16_at_m075, tmp_path, capsys):
+    """``scenario run NAME --with lateral.json``: the scenario's longitudinal design and the given lateral one fly
+    together at every point; a design of another aircraft is refused before any output."""
+    import json
+
+    from flightsmc.cli import main
+
+    _, _, lateral = f16_at_m075
+    path = lateral.save(tmp_path / "lateral.json")
+    out = tmp_path / "both"
+    assert main(["scenario", "run", "f16_thesis_longitudinal", "--duration", "5", "--points", "mach=0.30,alt_ft=5000",
+                 "--with", str(path), "--out", str(out)]) == 0
+    row, = json.loads((out / "summary.json").read_text())["runs"]
+    assert row["other_axes"] == "aileron, rudder flown by the static design of channel 'lateral_full'"
+    capsys.readouterr()
+    data = json.loads(path.read_text())
+    data["triple"]["operating_point"]["aircraft"] = "c172x"
+    data["triple"]["operating_point"].pop("aircraft_file")
+    other = tmp_path / "other.json"
+    other.write_text(json.dumps(data))
+    assert main(["scenario", "run", "f16_thesis_longitudinal", "--duration", "5", "--with", str(other),
+                 "--out", str(tmp_path / "no")]) == 2
+    assert "a design of 'c172x', flown beside one of 'f16'" in capsys.readouterr().err
+    assert not (tmp_path / "no").exists()

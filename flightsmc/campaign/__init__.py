@@ -24,7 +24,8 @@ Campaign file (TOML; every table and key is checked, an unknown key is an error)
     [flight]                        # all optional when a scenario is named
     points = ["mach=0.30,alt_ft=5000", "mach=0.45,alt_ft=10000"]   # or grid = "mach=0.3:0.6:4,alt_ft=5000"
     duration_s = 60.0
-    controller_hz = 60.0            # at most JSBSim's frame rate 1/dt
+    controller_hz = 60.0            # a whole number of JSBSim frames (default: the scenario's, else 60)
+    free_axes = false               # true: the inputs the design does not fly stay at trim (default: held, flight.axes)
     controller = "python"           # or "jsbsim-xml": the law exported as a JSBSim <system> (methods that export)
     tracked = ["theta", "V"]
     commands = [{ output = "theta", kind = "doublet", amplitude = 0.05, start_s = 2.0, width_s = 3.0 }]

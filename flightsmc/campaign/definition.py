@@ -132,6 +132,7 @@ class Campaign:
     faults: Mapping[str, tuple[int, ...]] = field(default_factory=dict)
     controller: str = "python"
     time_limit_s: float = TIME_LIMIT_S
+    free_axes: bool = False
 
     def definition(self) -> dict[str, Any]:
         """Everything that determines the runs' results (``runs`` and ``record`` excluded)."""
@@ -148,6 +149,7 @@ class Campaign:
             "tracking_scale": dict(sorted(self.tracking_scale.items())), "reference": self.reference,
             "faults": {k: list(v) for k, v in sorted(self.faults.items())},
             **({} if self.controller == "python" else {"controller": self.controller}),
+            "other_axes": "free" if self.free_axes else "held",  # rows flown before the hold were free
         }
 
     def fingerprint(self) -> str:
@@ -360,7 +362,8 @@ def load_campaign(path: str | Path) -> Campaign:
 
     f = top.sub("flight")
     f.check(["points", "grid", "duration_s", "controller_hz", "tracked", "commands", "turbulence", "properties",
-             "controller"])
+             "controller", "free_axes"])
+    free_axes = f.get("free_axes", bool, default=False)
     try:
         if "points" in f.data and "grid" in f.data:
             f.fail("give flight.points or flight.grid, not both")
@@ -488,5 +491,5 @@ def load_campaign(path: str | Path) -> Campaign:
                     controller_hz=hz, commands=commands, tracked=tuple(tracked) if tracked is not None else None,
                     turbulence=turbulence, properties=properties, uncertainty=unc, tracking_scale=scale,
                     reference=reference, record=record, faults=faults, controller=controller,
-                    time_limit_s=time_limit)
+                    time_limit_s=time_limit, free_axes=free_axes)
 

@@ -62,7 +62,7 @@ def task_for(campaign: Campaign, context: Mapping[str, Any], run_id: int, out: P
                    "commands": [asdict(c) for c in campaign.commands],
                    "tracked": None if campaign.tracked is None else list(campaign.tracked),
                    "turbulence": None if campaign.turbulence is None else asdict(campaign.turbulence),
-                   "properties": dict(campaign.properties)},
+                   "properties": dict(campaign.properties), "free_axes": campaign.free_axes},
         "tracking_scale": dict(campaign.tracking_scale),
         "rrd": str(out / "rrd" / rrd_name(run_id)) if record and out is not None else None,
         "record": bool(record), "rrd_url": rrd_url,
@@ -254,7 +254,7 @@ def fly_task(task: Mapping[str, Any], fault: str | None = None) -> tuple[Any, di
         turbulence=None if turb is None else Turbulence(**(turb | {"seed": inputs["turbulence_seed"]})),
         properties=props, sensor_noise=inputs.get("sensor_noise", {}), sensor_bias=inputs.get("sensor_bias", {}),
         actuator_tau_s=inputs.get("actuator_tau_s", {}), actuator_gain=inputs.get("actuator_gain", {}),
-        noise_seed=inputs["noise_seed"])
+        noise_seed=inputs["noise_seed"], free_axes=bool(fl.get("free_axes", False)))
     model = None
     if task.get("reference") is not None:
         model = load_reference(task["reference"])
