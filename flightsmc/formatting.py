@@ -6,7 +6,17 @@ from collections.abc import Iterable
 
 import numpy as np
 
-__all__ = ["format_complex"]
+__all__ = ["SERIES_COLOURS", "series_colour", "format_complex"]
+
+#: One colour per series (controller) wherever several are drawn, the campaign's PNGs and its recording alike:
+#: matplotlib's ``tab10`` as RGB 0-255, so the first controller is blue in both.
+SERIES_COLOURS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75),
+                  (227, 119, 194), (127, 127, 127), (188, 189, 34), (23, 190, 207))
+
+
+def series_colour(i: int) -> tuple[int, int, int]:
+    """The ``i``-th series' colour (:data:`SERIES_COLOURS`, cycling)."""
+    return SERIES_COLOURS[i % len(SERIES_COLOURS)]
 
 
 def format_complex(values: complex | Iterable[complex], digits: int = 4, *, pairs: bool = False,

@@ -23,14 +23,13 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from .errors import FlightSmcError
+from .formatting import series_colour
 from .record import save_atomically
 
 __all__ = ["APPLICATION_ID", "flatten_row", "quantity_step", "write_metrics_scatter"]
 
 APPLICATION_ID = "flightsmc_campaign"
 
-_SERIES_COLORS = ((255, 170, 60), (110, 180, 255), (140, 240, 120), (255, 120, 200), (180, 150, 255),
-                  (90, 230, 210), (230, 230, 120), (255, 110, 110))
 
 
 def flatten_row(row: Mapping[str, Any], *, sep: str = ".") -> dict[str, Any]:
@@ -95,7 +94,7 @@ def write_metrics_scatter(path: str | Path, rows: Sequence[Mapping[str, Any]], *
     steps = {q: quantity_step([v for r in rows if (v := _number(r.get(q))) is not None]) for q in quantities}
     timelines = {q: f"{q} (x{steps[q]:g})" for q in quantities}
     names = list(dict.fromkeys(str(r.get(series, "-")) for r in rows))
-    colors = {name: _SERIES_COLORS[i % len(_SERIES_COLORS)] for i, name in enumerate(names)}
+    colors = {name: series_colour(i) for i, name in enumerate(names)}  # as the campaign's PNGs
     points: dict[tuple[str, str], list[tuple[list[int], float]]] = {}
     for r in rows:
         x = [_number(r.get(q)) for q in quantities]

@@ -67,6 +67,18 @@ def series_names(path: str | Path) -> dict[str, str]:
     return out
 
 
+def series_colours(path: str | Path) -> dict[str, tuple[int, int, int]]:
+    """``{entity path: (r, g, b)}`` of every styled series with a colour (packed 0xRRGGBBAA in the file)."""
+    out = {}
+    for chunk in RrdReader(str(path)).stream():
+        batch = chunk.to_record_batch()
+        for column in ("SeriesLines:colors", "SeriesPoints:colors"):
+            if column in batch.schema.names:
+                packed = int(batch.column(column).to_pylist()[0][0])
+                out[chunk.entity_path] = ((packed >> 24) & 255, (packed >> 16) & 255, (packed >> 8) & 255)
+    return out
+
+
 def read_points(path: str | Path) -> dict[str, dict[str, list]]:
     """``{entity path: {timeline: indices, "values": values}}`` of every scalar chunk logged on sequence
     timelines named ``<quantity> (x<step>)`` (the campaign metrics scatter, :mod:`flightsmc.metrics_scatter`)."""

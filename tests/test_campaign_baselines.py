@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from rrd_reader import read_points, read_properties, series_names
+from rrd_reader import read_points, read_properties, series_colours, series_names
 
 from flightsmc import campaign as cp
 from flightsmc.campaign.figures import ENVELOPE_SIZE_PX, MONTECARLO_SIZE_PX
@@ -262,6 +262,13 @@ def test_campaign_recording_holds_one_sample_per_run_per_controller(tmp_path):
                                    sorted(r["inputs"]["cg_shift_in"] for r in stable), atol=0.005 + 1e-12)
     names = series_names(path)
     assert names["/metrics/tracking_error/lqg"] == "lqg [-]" and names["/metrics/saturation_fraction/smc"] == "smc [-]"
+    # One colour per controller everywhere: the recording's are the PNGs' (matplotlib tab10, in row order).
+    from matplotlib import colormaps
+
+    order = list(dict.fromkeys(r["controller"] for r in rows))
+    colours = series_colours(path)
+    for j, c in enumerate(order):
+        assert colours[f"/metrics/tracking_error/{c}"] == tuple(round(255 * v) for v in colormaps["tab10"](j)[:3])
 
 
 # -- JSBSim: a short campaign of a sliding-mode design against the baseline -----------------------

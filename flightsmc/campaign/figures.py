@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from ..formatting import series_colour
 from ..safe_io import atomic_write
 
 __all__ = ["ENVELOPE_SIZE_PX", "MONTECARLO_SIZE_PX", "envelope_png", "montecarlo_png"]
@@ -118,13 +119,14 @@ def montecarlo_png(path: str | Path, values: Mapping[str, Mapping[str, Sequence[
     title, label : str
         Picture title; the metric's name and unit on the y axis.
     """
-    from matplotlib import colormaps
 
     fig = _figure(MONTECARLO_SIZE_PX)
     ax = fig.add_subplot()
     points = list(values)
     ctrls = list(dict.fromkeys(c for p in points for c in values[p]))
-    colours = colormaps["tab10"]
+    def colours(j: int) -> tuple[float, ...]:  # the recording's colours (formatting.SERIES_COLOURS)
+        return tuple(c / 255.0 for c in series_colour(j))
+
     width = 0.8 / max(1, len(ctrls))
     rng = np.random.default_rng(0)  # the dots' horizontal jitter only
     labelled: set[str] = set()
