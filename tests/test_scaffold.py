@@ -170,3 +170,16 @@ def test_scaffolded_t38_loads_trims_and_checks(tmp_path, capsys):
     for ch in ("longitudinal", "longitudinal_att", "lateral", "lateral_full"):
         assert f"  {ch} " in text
     assert "rank(CB) 2/2" in text and "auto: static" in text and "all trimmed and analysed" in text
+
+
+@pytest.mark.jsbsim
+def test_a_model_that_needs_flightgear_is_one_line_not_a_traceback(tmp_path, capsys):
+    """JSBSim's L17 reads ``fcs/flaps-pos-deg``, which only FlightGear defines: its run_ic raised a RuntimeError
+    through every command that opens a session; Session.run_ic now says so as an AircraftError."""
+    from flightsmc.cli import main
+
+    out = tmp_path / "L17.toml"
+    assert main(["aircraft", "new", "L17", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "JSBSim cannot initialise model 'L17'" in err and "Traceback" not in err, err
+    assert not out.exists()

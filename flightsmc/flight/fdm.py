@@ -334,9 +334,21 @@ class Session:
 
     def run_ic(self) -> None:
         """``run_ic`` (console captured: some models re-open output files) and, when the
-        catalogue says so, propulsion steady state."""
-        with captured_output():
-            self.fdm.run_ic()
+        catalogue says so, propulsion steady state.
+
+        Raises
+        ------
+        AircraftError
+            If JSBSim cannot initialise the model (its ``BaseError``, a ``RuntimeError``: e.g. a property only
+            FlightGear defines), naming the model and the file.
+        """
+        try:
+            with captured_output():
+                self.fdm.run_ic()
+        except RuntimeError as exc:
+            raise AircraftError(f"{self.aircraft.path}: JSBSim cannot initialise model {self.aircraft.model!r} "
+                                f"({str(exc).strip()}): a model that needs FlightGear's properties cannot be flown "
+                                "here") from None
         if self.aircraft.engine_steady_state:
             self.fdm.get_propulsion().get_steady_state()
 

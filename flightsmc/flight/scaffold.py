@@ -715,11 +715,7 @@ def scaffold(model: str, *, root: str | Path | None = None, name: str | None = N
     draft = draft_text(facts, name=name)
     with _root(facts.root):
         session = new_session(_draft_aircraft(draft, name))
-    try:
-        session.run_ic()
-    except RuntimeError as exc:  # jsbsim's BaseError: e.g. a property FlightGear would define
-        raise AircraftError(f"JSBSim model {model!r} cannot be initialised outside FlightGear ({exc}); "
-                            "flightsmc sessions cannot fly it") from None
+    session.run_ic()  # AircraftError for a model that needs FlightGear's properties
     speeds, altitudes = _grid(session, facts.engine_kind)
     rows = _trim_grid(session, speeds, altitudes)
     grid = tuple(g for g, _ in rows)
