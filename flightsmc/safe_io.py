@@ -446,8 +446,9 @@ def expect(value: Any, kind: type | tuple[type, ...], name: str, error: type[Fli
            hint: str = "") -> Any:
     """``value`` when it is a ``kind``; otherwise ``error`` naming the argument, what it expected and what came.
 
-    For the library's entry points, so ``design("t.json")`` says ``triple: expected a DesignTriple, got the str
-    't.json' (load it with load_triple)`` rather than ``'str' object has no attribute 'A'``.
+    For the library's entry points, so ``design("t.json")`` says ``triple: expected DesignTriple, got the str
+    't.json' (load one with ...)`` rather than ``'str' object has no attribute 'A'``. A boolean is not an int
+    unless ``kind`` names ``bool``.
     """
     if isinstance(value, kind) and not (isinstance(value, bool) and bool not in _kinds(kind)):
         return value

@@ -28,7 +28,7 @@ from .flight.config import MAX_SEED
 from .formatting import format_complex
 from .margins import rms_shortfalls, unmet
 from .record import write_recording
-from .safe_io import cli_number, controller_frames, plain_name, strict_float, write_json
+from .safe_io import cli_number, controller_frames, strict_float, write_json
 from .smcdesign import SMCDesign
 
 __all__ = ["ScenarioSpec", "prepare_output_dir", "design_for", "design_scenario", "run_scenario", "scenario_main",
@@ -259,12 +259,12 @@ def fly_points(design: SMCDesign, ac: Any, trims: Sequence[Any], base: FlightCon
         t1 = time.perf_counter()
         run = flyer(design, tp, cfg, aircraft=ac, others=others)
         wall = time.perf_counter() - t1
+        axes_note = run.metrics.get("other_axes", {}).get("note")
         stem = stem_of(tp.flight_point.label)
         design_point = design.triple.operating_point.get("flight_point")
         info = {"scenario": name, "aircraft": ac.name, "channel": design.triple.operating_point.get("channel"),
                 "design_point": design_point, "method": design.method, "seed": run_seed, "controller": controller,
-                "unmet_requirements": "; ".join(unmet(design.robustness)) or None,
-                "other_axes": run.metrics.get("other_axes", {}).get("note")}
+                "unmet_requirements": "; ".join(unmet(design.robustness)) or None, "other_axes": axes_note}
         where = "" if controller == "python" else f" · {controller}"
         title = f"{name} · {ac.name} · {design.method}{where} · {tp.flight_point.label}"
         rrd = write_recording(out / f"{stem}.rrd", run.record(title, info),
@@ -273,8 +273,7 @@ def fly_points(design: SMCDesign, ac: Any, trims: Sequence[Any], base: FlightCon
                                        "method": design.method, "seed": run_seed, "wall_time_s": wall,
                                        "rrd": str(rrd)}
         write_json(out / f"{stem}.metrics.json", metrics, "metrics file")
-        rows.append(run_summary_row(run, rrd) | {"seed": run_seed,
-                                                 "other_axes": run.metrics.get("other_axes", {}).get("note")})
+        rows.append(run_summary_row(run, rrd) | {"seed": run_seed, "other_axes": axes_note})
         flown = float(run.t[-1]) if run.t.size else 0.0
         say(f"[{name}] flew {tp.flight_point.label}: {run.end_reason} ({wall:.1f} s wall for {flown:.0f} s)")
     return rows
@@ -555,8 +554,7 @@ def fly_design_file(path: str | Path, *, points: Sequence[str] | None, out: Path
     if not op.get("aircraft") or not op.get("channel"):
         raise SimulationError(f"{path}: the design's triple has no operating_point.aircraft/channel: it was not "
                               "linearised from a catalogue aircraft (flightsmc linearize), so there is nothing to fly")
-    plain_name(op["aircraft"], f"{path}: operating_point.aircraft", SimulationError)  # a name, never a path
-    ac = aircraft_of(op, aircraft, source=str(path))
+    ac = aircraft_of(op, aircraft, source=str(path))  # operating_point.aircraft is a name, never a path
     ac.check_fits(design.plant, op["channel"], SimulationError)
     wanted = list(points) if points else [op.get("flight_point")]
     if not all(wanted):

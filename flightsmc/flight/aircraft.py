@@ -770,8 +770,8 @@ def aircraft_of(operating_point: Mapping[str, Any], override: str | Path | Aircr
                             "linearised from a catalogue aircraft; give --aircraft FILE")
     plain_name(name, f"{source}: operating_point.aircraft", AircraftError)  # a name, never a path
     copy = operating_point.get("aircraft_file")
-    found = find_aircraft_file(name)
     if isinstance(copy, Mapping) and isinstance(copy.get("toml"), str):
+        found = find_aircraft_file(name)
         if found is not None:
             entry = load_aircraft(found)
             if entry.sha256 == copy.get("sha256"):

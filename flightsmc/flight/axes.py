@@ -23,13 +23,14 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from operator import add, mul, sub
+from operator import mul, sub
 from typing import Any
 
 from ..errors import FlightSmcError, SimulationError
 from ..smc.laws import Controller
 from ..smcdesign import SMCDesign
 from .aircraft import Aircraft, Channel
+from .limits import limited_command
 
 __all__ = ["AxisLaw", "SideLaw", "hold_channel", "other_axes"]
 
@@ -118,7 +119,7 @@ class SideLaw:
         self.axis = axis
         self.controller = Controller(axis.design.law(), T)
         self.stepper = self.controller.list_stepper()
-        self.tell_clipped = getattr(axis.design.law(), "clipped", None) is not None
+        self.tell_clipped = getattr(self.controller.law, "clipped", None) is not None
         self.outputs, self.inputs = tuple(plant.outputs), tuple(plant.inputs)
         node = session.node
         self.getters = [node(ac.outputs[n].property).get_double_value for n in self.outputs]
@@ -140,8 +141,7 @@ class SideLaw:
         self.peak = [max(p, abs(y)) if y == y else math.inf for p, y in zip(self.peak, y_dev, strict=True)]
         u_e, _ = self.stepper([-y for y in y_dev])
         demand = list(map(sub, self.u0, u_e))
-        command = list(map(min, map(max, demand, map(sub, self.previous, self.move), self.lo),
-                           map(add, self.previous, self.move), self.hi))
+        command = limited_command(demand, self.previous, self.move, self.lo, self.hi)
         self.steps += 1
         if command != demand:
             self.limited += 1

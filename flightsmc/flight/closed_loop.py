@@ -38,6 +38,7 @@ from .bookkeeping import FLIGHT_PROPERTIES, RECORDED_FLIGHT_DATA, FlightRun, Run
 from .config import TURBULENCE_PRESETS, Command, FlightConfig, FlightSetup, Gust, Turbulence, check_runs_once
 from .envelope import ENVELOPE_KEYS, Envelope
 from .fdm import Session, trimmed_session
+from .limits import limited_command
 from .mass import apply_mass_change
 from .trim import TrimPoint
 
@@ -358,7 +359,7 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
                                           for k in ("p", "q", "r", "vt_fps", "h_ft"))
     recorded_getters = [node(FLIGHT_PROPERTIES[k]).get_double_value for k in RECORDED_FLIGHT_DATA]
     ned_velocity_getters = [node(FLIGHT_PROPERTIES[k]).get_double_value for k in ("vn", "ve", "vd")] if filters else []
-    i_alpha, i_nz, i_phi, i_theta = (RECORDED_FLIGHT_DATA.index(k) for k in ("alpha_deg", "nz_g", "phi", "theta"))
+    i_envelope = [RECORDED_FLIGHT_DATA.index(k) for k in ("alpha_deg", "nz_g", "phi", "theta", "vt_fps")]
     run_fdm = s.fdm.run
 
     every = max(1, cfg.sample_every)
@@ -386,15 +387,15 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
         if noisy:
             y_dev = list(map(add, y_dev, noise[k]))
         sampled = k % every == 0
-        if sampled:  # the recorded flight data include α, n_z, φ and θ: read them once
+        if sampled:  # the recorded flight data include α, n_z, φ, θ and V_t: read them once
             flight_now = [g() for g in recorded_getters]
-            alpha, nz, phi, theta = flight_now[i_alpha], flight_now[i_nz], flight_now[i_phi], flight_now[i_theta]
+            alpha, nz, phi, theta, vt = (flight_now[i] for i in i_envelope)
         else:
-            alpha, nz, phi, theta = get_alpha(), get_nz(), get_phi(), get_theta()
+            alpha, nz, phi, theta, vt = get_alpha(), get_nz(), get_phi(), get_theta(), get_vt()
         agl = get_agl()
         total = sum(y_dev)
         nan = total != total  # NaN (or inf - inf) in any output
-        p_rate, q_rate, r_rate, vt, h = get_p(), get_q(), get_r(), get_vt(), get_h()
+        p_rate, q_rate, r_rate, h = get_p(), get_q(), get_r(), get_h()
         if (nan or not alpha_lo <= alpha <= alpha_hi or not nz_lo <= nz <= nz_hi or agl < env.min_agl_ft
                 or not -bank_max <= phi <= bank_max or not pitch_lo <= theta <= pitch_hi
                 or max(abs(p_rate), abs(q_rate), abs(r_rate)) > rate_max or not vt_lo <= vt <= vt_hi
@@ -414,9 +415,7 @@ def fly(design: SMCDesign, trim_point: TrimPoint, config: FlightConfig | None = 
         else:
             u_e, s_now = law_step(list(map(sub, y_model[k], y_dev)))
         demand = list(map(sub, map(add, u0_list, u_feedforward[k]), u_e))
-        # Rate limit about the previous command, then the position limits: min(max(d, p - s, lo), p + s, hi).
-        command = list(map(min, map(max, demand, map(sub, previous_command, max_move), lo_list),
-                           map(add, previous_command, max_move), hi_list))
+        command = limited_command(demand, previous_command, max_move, lo_list, hi_list)
         if command != demand:
             if tell_clipped:  # anti-windup / the estimator fed the applied input
                 ctrl.clipped(list(map(sub, demand, command)))

@@ -16,10 +16,11 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from operator import add, sub
 
 import numpy as np
 
-__all__ = ["LimitLog", "classify_limits", "EVENT_MERGE_S"]
+__all__ = ["LimitLog", "classify_limits", "limited_command", "EVENT_MERGE_S"]
 
 #: A limit that lets go for less than this [s] and clips again gets no new event.
 EVENT_MERGE_S = 0.5
@@ -30,6 +31,14 @@ def classify_limits(demand: np.ndarray, cmd: np.ndarray, lo: np.ndarray, hi: np.
     """(position_limited, rate_limited) boolean arrays of the shape of ``demand`` (steps × inputs)."""
     pclip = np.minimum(np.maximum(demand, lo), hi)
     return pclip != demand, cmd != pclip
+
+
+def limited_command(demand: list[float], previous: list[float], max_move: list[float], lo: list[float],
+                    hi: list[float]) -> list[float]:
+    """The command a runner applies for ``demand``: rate-limited about the ``previous`` command (at most
+    ``max_move`` per period), then position-limited: min(max(d, p - s, lo), p + s, hi), on plain lists (the
+    loops step floats)."""
+    return list(map(min, map(max, demand, map(sub, previous, max_move), lo), map(add, previous, max_move), hi))
 
 
 @dataclass(frozen=True)
