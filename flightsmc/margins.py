@@ -299,14 +299,16 @@ def design_margins(design: Any, hz: float, *, loop: SampledLoop | None = None) -
     return margins_of(loop, requirement_for(design, hz))
 
 
-def requirement_table(robustness: Mapping[str, Any]) -> list[dict[str, Any]]:
+def requirement_table(robustness: Mapping[str, Any], *, gain_db: float = MIL_GAIN_DB,
+                      phase_deg: float = MIL_PHASE_DEG,
+                      effectiveness: tuple[float, float] = EFFECTIVENESS_REQUIRED) -> list[dict[str, Any]]:
     """Each hard requirement on a design's loop at the plant input, its figure and whether it is met.
 
-    MIL-F-9490D's 6 dB / 45° disk margins for each input's loop and for all inputs at once, and per input the
-    effectiveness range [0.5, 1.5] (:data:`EFFECTIVENESS_REQUIRED`) the loop must stay stable over. One row per
-    requirement: ``requirement`` (what), ``value`` (the design's figure), ``bound``, ``unit``, ``met``, ``text``
-    (the shortfall in words, for a row not met). Empty where the robustness has no margins (a design not yet
-    verified at a rate).
+    Disk margins of ``gain_db`` / ``phase_deg`` (MIL-F-9490D's 6 dB / 45° by default) for each input's loop and
+    for all inputs at once, and per input the ``effectiveness`` range (:data:`EFFECTIVENESS_REQUIRED` by default)
+    the loop must stay stable over. One row per requirement: ``requirement`` (what), ``value`` (the design's
+    figure), ``bound``, ``unit``, ``met``, ``text`` (the shortfall in words, for a row not met). Empty where the
+    robustness has no margins (a design not yet verified at a rate).
     """
     rows: list[dict[str, Any]] = []
     dm = robustness.get("disk_margin") or {}
@@ -315,12 +317,11 @@ def requirement_table(robustness: Mapping[str, Any]) -> list[dict[str, Any]]:
         loops = [*loops, ("all inputs at once", dm["simultaneous"])]
     for name, mg in loops:
         gm, pm = float(mg["gain_db"]), float(mg["phase_deg"])
-        rows.append({"requirement": f"{name}: gain margin", "value": gm, "bound": MIL_GAIN_DB, "unit": "dB",
-                     "met": bool(gm >= MIL_GAIN_DB), "text": f"{name}: gain margin {gm:.3g} dB < {MIL_GAIN_DB:g} dB"})
-        rows.append({"requirement": f"{name}: phase margin", "value": pm, "bound": MIL_PHASE_DEG, "unit": "deg",
-                     "met": bool(pm >= MIL_PHASE_DEG),
-                     "text": f"{name}: phase margin {pm:.3g} deg < {MIL_PHASE_DEG:g} deg"})
-    lo_req, hi_req = EFFECTIVENESS_REQUIRED
+        rows.append({"requirement": f"{name}: gain margin", "value": gm, "bound": gain_db, "unit": "dB",
+                     "met": bool(gm >= gain_db), "text": f"{name}: gain margin {gm:.3g} dB < {gain_db:g} dB"})
+        rows.append({"requirement": f"{name}: phase margin", "value": pm, "bound": phase_deg, "unit": "deg",
+                     "met": bool(pm >= phase_deg), "text": f"{name}: phase margin {pm:.3g} deg < {phase_deg:g} deg"})
+    lo_req, hi_req = effectiveness
     for name, (lo, hi) in ((robustness.get("effectiveness_range") or {}).get("per_input") or {}).items():
         rows.append({"requirement": f"{name}: effectiveness range", "value": [float(lo), float(hi)],
                      "bound": [lo_req, hi_req], "unit": "", "met": bool(lo <= lo_req and hi >= hi_req),

@@ -20,7 +20,8 @@ from . import baseline
 from .analysis import analyze
 from .errors import DesignError
 from .integral import parse_outputs, with_integral_action
-from .margins import margins_of, requirement_table
+from .margins import margins_of
+from .requirements import Requirements, requirement_table
 from .robust import PoleRegion
 from .safe_io import expect
 from .sampled import DEFAULT_CONTROLLER_HZ, check_design, design_loop, requirement_for
@@ -59,6 +60,9 @@ class Method:
         ``None`` when :func:`design`'s ``integral`` (integral action, :mod:`flightsmc.integral`)
         applies to it; otherwise why not. A method whose options have an ``integral`` field takes it
         itself (``lqi``).
+    states_requirements : bool
+        Whether the method's ``output_scale``, ``turbulence`` and ``limit_sigmas`` options state the requirements
+        it is held to when none are given (:func:`design`); model following's ``output_scale`` is a shaping scale.
     """
 
     name: str
@@ -70,6 +74,7 @@ class Method:
     auto: str
     nested: str | None = None
     integral: str | None = None
+    states_requirements: bool = True
 
     def option_names(self) -> set[str]:
         """The keyword options :func:`design` accepts for this method."""
@@ -118,7 +123,7 @@ METHODS: dict[str, Method] = {
                model_following.runtime_law,
                "model_following designs are not exported in this version: export the regulating design "
                "(static, compensator or observer); the exported system follows its own ideal model",
-               "never (ask for it by name)", nested="static",
+               "never (ask for it by name)", nested="static", states_requirements=False,
                integral="model_following integrates the errors already (W1 = diag(g (s + a)/s), §7.3.2); "
                         "--integral applies to static, compensator and observer"),
         Method("lqg", "baseline: discrete LQR (Bryson weights) + Kalman filter fed the applied input (python-control)",
@@ -159,9 +164,19 @@ def method(name: str) -> Method:
 MAX_DESIGN_STATES = 60
 
 
+#: The requirement options of a flight-tuned method (:class:`~flightsmc.requirements.Requirements`): for it,
+#: ``output_scale`` is each output's acceptable RMS (for the baselines it is Bryson's scale, for model following
+#: a shaping scale).
+_REQUIREMENT_OPTIONS = {"output_scale": "acceptable_rms", "turbulence": "turbulence", "limit_sigmas": "limit_sigmas"}
+
+
+def _tuned(entry: Method) -> bool:
+    return "limit_sigmas" in entry.option_names()
+
+
 def design(triple: DesignTriple, method_name: str = "auto", *, region: str | PoleRegion | None = None,
            compensator_order: int | None = None, integral: str | Sequence[str] | None = None,
-           **options: Any) -> SMCDesign:
+           requirements: Requirements | None = None, **options: Any) -> SMCDesign:
     """Design for ``triple`` with a method by name (``auto``: the analysis's recommendation).
 
     ``region`` is a :class:`~flightsmc.robust.PoleRegion` or its text (``re_max=-0.5,abs_max=20``);
@@ -170,6 +185,12 @@ def design(triple: DesignTriple, method_name: str = "auto", *, region: str | Pol
     action on those outputs: the method designs on the triple augmented with their integrals
     (:func:`~flightsmc.integral.with_integral_action`; ``lqi`` takes them as its own option); other
     keyword options go to the method's options dataclass (``None`` values are left at their defaults).
+
+    ``requirements`` (:class:`~flightsmc.requirements.Requirements`) is what the design is held to and reported
+    against (``info["requirements"]``); a flight-tuned method (static, compensator, observer) is also tuned for
+    its acceptable RMS, turbulence and kσ where no option names them. Default: the requirements the options
+    state (``output_scale``, ``turbulence``, ``limit_sigmas``; for the baselines ``output_scale`` is also their
+    Bryson scale), except model following's (:attr:`Method.states_requirements`), else the defaults.
 
     Raises
     ------
@@ -202,21 +223,28 @@ def design(triple: DesignTriple, method_name: str = "auto", *, region: str | Pol
         given["integral"] = outputs
     elif outputs and entry.integral is not None:
         raise DesignError(f"--integral with method {name!r}: {entry.integral}")
-    opts = entry.make_options(given)
+    if requirements is not None:
+        expect(requirements, Requirements, "requirements", DesignError, hint="a flightsmc.requirements.Requirements")
+        if _tuned(entry):
+            stated = requirements.to_dict() | {"acceptable_rms": requirements.acceptable_rms}
+            given = {k: stated[field] for k, field in _REQUIREMENT_OPTIONS.items() if stated[field]} | given
+    opts = entry.make_options(given)  # the options' own checks first: their messages name the option
+    req = requirements or (Requirements.from_options(given) if entry.states_requirements else Requirements())
     # None options are left at their defaults, so a design from here always has a rate to fly at.
     hz = getattr(opts, "controller_hz", None) or DEFAULT_CONTROLLER_HZ
     if outputs and not own_integral:
-        return verified(with_integral_action(entry.designer, triple, outputs, opts), hz)
-    return verified(entry.designer(triple, opts), hz)
+        return verified(with_integral_action(entry.designer, triple, outputs, opts), hz, req)
+    return verified(entry.designer(triple, opts), hz, req)
 
 
-def verified(design: SMCDesign, hz: float) -> SMCDesign:
+def verified(design: SMCDesign, hz: float, requirements: Requirements | None = None) -> SMCDesign:
     """``design`` with its sampled loop at ``hz`` checked and its margins at the plant input added.
 
     The loop is the design's runtime law on its plant as the runners step it (:mod:`flightsmc.sampled`);
     ``info["sampled"]`` gets :func:`~flightsmc.sampled.check_design`, ``robustness`` the ``disk_margin`` and
-    ``effectiveness_range`` of :mod:`flightsmc.margins`, ``info["requirements"]`` each hard requirement on them
-    with its figure and ``met`` (:func:`~flightsmc.margins.requirement_table`).
+    ``effectiveness_range`` of :mod:`flightsmc.margins`, ``info["requirements"]`` each of ``requirements``
+    (default :class:`~flightsmc.requirements.Requirements`) with its figure and ``met``
+    (:func:`~flightsmc.requirements.requirement_table`), ``info["requirements_stated"]`` the requirements.
 
     Raises
     ------
@@ -237,6 +265,8 @@ def verified(design: SMCDesign, hz: float) -> SMCDesign:
         )
     margins = margins_of(loop, requirement_for(design, hz))
     robustness = {**design.robustness, **margins.robustness()}
-    return dataclasses.replace(design, info={**design.info, "sampled": sampled,
-                                             "requirements": requirement_table(robustness)},
+    req = requirements or Requirements()
+    rows = requirement_table(design.plant, loop, sampled, robustness, req)
+    return dataclasses.replace(design, info={**design.info, "sampled": sampled, "requirements": rows,
+                                             "requirements_stated": req.to_dict()},
                                robustness=robustness)

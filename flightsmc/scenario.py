@@ -26,8 +26,8 @@ from .errors import DesignError, FlightSmcError, SimulationError
 from .flight.closed_loop import Command, FlightConfig, FlightRun, Turbulence, check_flown_rate, fly
 from .flight.config import MAX_SEED
 from .formatting import format_complex
-from .margins import rms_shortfalls, unmet
 from .record import write_recording
+from .requirements import Requirements, design_unmet, predicted_unmet
 from .safe_io import cli_number, controller_frames, strict_float, write_json
 from .smcdesign import SMCDesign
 
@@ -69,6 +69,9 @@ class ScenarioSpec:
     controller_hz : float
         The rate the scenario designs at and flies (a whole number of JSBSim frames; default
         :data:`~flightsmc.defaults.DEFAULT_CONTROLLER_HZ`).
+    requirements : Requirements, optional
+        What every design of the scenario is held to and reported against, its own and a baseline's alike
+        (:meth:`held_to`).
     """
 
     name: str
@@ -84,6 +87,18 @@ class ScenarioSpec:
     method_options: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     duration_s: float = 60.0
     controller_hz: float = DEFAULT_CONTROLLER_HZ
+    requirements: Requirements | None = None
+
+    def held_to(self) -> Requirements | None:
+        """The requirements every method's design is held to: :attr:`requirements`, else those the scenario's own
+        method states in ``design_options`` (``output_scale``, ``turbulence``, ``limit_sigmas``;
+        :attr:`~flightsmc.methods.Method.states_requirements`), else None (each design's own defaults)."""
+        if self.requirements is not None:
+            return self.requirements
+        from .methods import method as method_entry
+
+        states = self.method == "auto" or method_entry(self.method).states_requirements
+        return Requirements.from_options(self.design_options) if states else None
 
     def options(self, method: str | None = None) -> dict[str, Any]:
         """The design options ``method`` (None: the scenario's own) takes from this scenario: its own method all
@@ -130,7 +145,8 @@ def output_folder(path: str | Path) -> Iterator[Path]:
         raise
 
 
-def design_for(triple: Any, *, method: str, options: Mapping[str, Any]) -> SMCDesign:
+def design_for(triple: Any, *, method: str, options: Mapping[str, Any],
+               requirements: Requirements | None = None) -> SMCDesign:
     """Design for a triple by method name (``auto`` picks the analysis's recommendation).
 
     The option ``tuning_points`` (flight-point texts) becomes ``tuning_plants``: the triple's channel
@@ -148,7 +164,7 @@ def design_for(triple: Any, *, method: str, options: Mapping[str, Any]) -> SMCDe
         opts["tuning_plants"] = tuple(linearisations_at(triple, points, lags=lags))
     elif lags:
         raise DesignError("tuning_actuator_tau_s applies to the plants of tuning_points; name the points too")
-    return design(triple, method, **opts)
+    return design(triple, method, requirements=requirements, **opts)
 
 
 def linearisations_at(triple: Any, points: Sequence[str], *, lags: Mapping[str, float] | None = None) -> list[Any]:
@@ -264,7 +280,7 @@ def fly_points(design: SMCDesign, ac: Any, trims: Sequence[Any], base: FlightCon
         design_point = design.triple.operating_point.get("flight_point")
         info = {"scenario": name, "aircraft": ac.name, "channel": design.triple.operating_point.get("channel"),
                 "design_point": design_point, "method": design.method, "seed": run_seed, "controller": controller,
-                "unmet_requirements": "; ".join(unmet(design.robustness)) or None, "other_axes": axes_note}
+                "unmet_requirements": "; ".join(design_unmet(design)) or None, "other_axes": axes_note}
         where = "" if controller == "python" else f" · {controller}"
         title = f"{name} · {ac.name} · {design.method}{where} · {tp.flight_point.label}"
         rrd = write_recording(out / f"{stem}.rrd", run.record(title, info),
@@ -311,7 +327,7 @@ def design_scenario(spec: ScenarioSpec, *, method: str | None = None,
                                option=f"{spec.name}: controller_hz")
     rate = options_for(chosen, {"controller_hz": 1.0 / (frames * tp_design.dt_s)})
     options = rate | dict(options)  # a method with a controller_hz option designs at the rate it is flown
-    return ac, tp_design, triple, design_for(triple, method=chosen, options=options)
+    return ac, tp_design, triple, design_for(triple, method=chosen, options=options, requirements=spec.held_to())
 
 
 def run_scenario(spec: ScenarioSpec, *, out: Path, duration_s: float | None = None, seed: int = 0,
@@ -371,8 +387,8 @@ def run_scenario(spec: ScenarioSpec, *, out: Path, duration_s: float | None = No
         say(f"[{spec.name}] other axes: {rows[0]['other_axes']}")
         summary = {"scenario": spec.name, "aircraft": ac.name, "channel": spec.channel,
                    "design_point": spec.design_point, "method": design.method, "seed": seed,
-                   "unmet_requirements": unmet(design.robustness),
-                   "predicted_above_acceptable_rms": rms_shortfalls(design.info), "runs": rows}
+                   "unmet_requirements": design_unmet(design), "predicted_unmet": predicted_unmet(design),
+                   "runs": rows}
         write_json(out / "summary.json", summary, "summary file")
         if not quiet:
             print_table(summary)
@@ -430,9 +446,8 @@ def print_table(summary: Mapping[str, Any]) -> None:
         print(line)
     if summary.get("unmet_requirements"):
         print("the design is below its requirements: " + "; ".join(summary["unmet_requirements"]))
-    if summary.get("predicted_above_acceptable_rms"):
-        print("its flight tuning predicts more than the acceptable RMS: "
-              + "; ".join(summary["predicted_above_acceptable_rms"]))
+    if summary.get("predicted_unmet"):
+        print("predicted on its linear loop, not met: " + "; ".join(summary["predicted_unmet"]))
 
 
 def scenario_main(spec: ScenarioSpec, doc: str, argv: Sequence[str] | None = None) -> int:
@@ -576,8 +591,8 @@ def fly_design_file(path: str | Path, *, points: Sequence[str] | None, out: Path
         say(f"[fly] other axes: {rows[0]['other_axes']}")
         summary = {"design": str(path), "aircraft": ac.name, "channel": op["channel"],
                    "design_point": op.get("flight_point"), "method": design.method, "seed": seed,
-                   "controller": controller, "unmet_requirements": unmet(design.robustness),
-                   "predicted_above_acceptable_rms": rms_shortfalls(design.info), "runs": rows}
+                   "controller": controller, "unmet_requirements": design_unmet(design),
+                   "predicted_unmet": predicted_unmet(design), "runs": rows}
         write_json(out / "summary.json", summary, "summary file")
         if not quiet:
             print_table(summary)

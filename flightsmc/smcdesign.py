@@ -21,7 +21,8 @@ __all__ = ["DESIGN_FORMAT", "DESIGN_KEYS", "GAIN_RANGES", "SMCDesign", "load_des
 DESIGN_FORMAT = "flightsmc.design/1"
 
 #: The keys of a ``flightsmc.design/1`` object (any other is refused, the nearest suggested).
-DESIGN_KEYS = ("format", "method", "analysis", "matrices", "gains", "sliding_poles", "robustness", "info", "triple")
+DESIGN_KEYS = ("format", "method", "analysis", "matrices", "gains", "sliding_poles", "robustness", "requirements",
+               "info", "triple")
 
 #: Accepted range (lo, hi, lo excluded) of the gains read from a design file; any other gain must be a
 #: finite number with |value| <= MAX_ENTRY. delta > 0: the boundary layer of eq. 2.33 (delta = 0 is the
@@ -173,7 +174,9 @@ class SMCDesign:
             "gains": {k: float(v) for k, v in self.gains.items()},
             "sliding_poles": complex_pairs(self.sliding_poles),
             "robustness": numbers_to_json(self.robustness),
-            "info": to_jsonable(self.info),
+            # Each requirement with its figure and met (flightsmc.requirements), at the top where users look.
+            "requirements": to_jsonable(self.info.get("requirements", [])),
+            "info": to_jsonable({k: v for k, v in self.info.items() if k != "requirements"}),
             "triple": self.triple.to_dict(),
         }
 
@@ -228,8 +231,19 @@ class SMCDesign:
             gains=gains,
             sliding_poles=_pairs_to_complex(poles, "sliding_poles"),
             robustness=numbers_from_json(data.get("robustness", {}), "robustness"),
-            info=dict(data.get("info", {})),
+            info=dict(data.get("info", {})) | ({"requirements": _requirement_rows(data["requirements"], source)}
+                                               if data.get("requirements") else {}),
         )
+
+
+def _requirement_rows(rows: Any, source: str) -> list[dict[str, Any]]:
+    """A design file's ``requirements``: a list of objects each with ``requirement`` (text) and ``met`` (bool)."""
+    ok = isinstance(rows, list) and all(isinstance(r, Mapping) and isinstance(r.get("requirement"), str)
+                                        and isinstance(r.get("met"), bool) for r in rows)
+    if not ok:
+        raise DesignError(f"{source}: requirements must be a list of objects with 'requirement' (text) and 'met' "
+                          f"(true/false), got {str(rows)[:200]}")
+    return [dict(r) for r in rows]
 
 
 def load_design(path: str | Path) -> SMCDesign:

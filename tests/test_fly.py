@@ -130,7 +130,9 @@ def test_fly_command_writes_rows_with_every_field(f16_long_design, tmp_path, cap
     summary = json.loads((out / "summary.json").read_text())
     assert [r["flight_point"] for r in summary["runs"]] == ["mach=0.3,alt_ft=5000", "mach=0.45,alt_ft=10000"]
     # What the design misses of its requirements travels with its flights (the design file's own table).
-    assert summary["unmet_requirements"] == [r["text"] for r in design.info["requirements"] if not r["met"]]
+    rows = design.info["requirements"]
+    assert summary["unmet_requirements"] == [r["text"] for r in rows if r["hard"] and not r["met"]]
+    assert summary["predicted_unmet"] == [r["text"] for r in rows if not r["hard"] and not r["met"]]
     for row in summary["runs"]:
         assert row["stable"] and row["end_reason"] == "completed"
         assert set(row["inputs"]) == {"elevator", "throttle"}
@@ -152,14 +154,17 @@ def test_a_design_below_its_requirements_says_so_in_its_flights(f16_long_design,
     fly's summary.json and each recording's ``run`` property."""
     from rrd_reader import read_properties
 
-    from flightsmc.margins import unmet
+    from flightsmc.margins import requirement_table
+    from flightsmc.requirements import design_unmet
 
     _, design = f16_long_design
     dm = design.robustness["disk_margin"]
     low = {"loop_at_a_time": {k: {**v, "gain_db": 3.0} for k, v in dm["loop_at_a_time"].items()},
            "simultaneous": {**dm["simultaneous"], "gain_db": 2.5}}
-    weak = replace(design, robustness={**design.robustness, "disk_margin": low})
-    missed = unmet(weak.robustness)
+    robustness = {**design.robustness, "disk_margin": low}
+    rows = [{**r, "hard": True} for r in requirement_table(robustness)]  # the table as the weak loop would give
+    weak = replace(design, robustness=robustness, info={**design.info, "requirements": rows})
+    missed = design_unmet(weak)
     assert missed[0] == "elevator: gain margin 3 dB < 6 dB" and len(missed) == 3
     out = tmp_path / "fly"
     assert main(["fly", str(weak.save(tmp_path / "d.json")), "--duration", "2", "--out", str(out)]) == 0

@@ -268,7 +268,8 @@ def test_design_command_prints_the_margin_block(tmp_path, capsys):
     assert f"GM {dm['gain_db']:6.3g} dB  PM {dm['phase_deg']:6.3g} deg" in out
     assert "MIL-F-9490D 6 dB / 45 deg and effectiveness 0.5-1.5: not met" in out  # the 6.7.1 observer: ~2 dB
     rows = d.info["requirements"]  # written with --accept-unmet: the file says what is not met
-    assert [r["text"] for r in rows if not r["met"]] == unmet(d.robustness) and "below its requirements" in out
+    assert [r["text"] for r in rows if r["hard"] and not r["met"]] == unmet(d.robustness)
+    assert "below its requirements" in out
 
 
 @pytest.mark.jsbsim

@@ -12,7 +12,8 @@ from ..errors import SimulationError
 from ..formatting import format_complex
 from ..safe_io import StagedOutputs, cli_number, json_text
 
-__all__ = ["register", "parse_vector", "design_triple", "design_report", "margin_lines", "MAX_DURATION_S", "MAX_STATE"]
+__all__ = ["register", "parse_vector", "design_triple", "design_report", "margin_lines", "requirement_lines",
+           "MAX_DURATION_S", "MAX_STATE"]
 
 #: Longest simulated or flown time accepted on the command line [s] (one hour).
 #: Largest |x0_i| accepted for a linear simulation (deviation from trim, the state's unit).
@@ -54,7 +55,7 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 
 def _cmd_design(args: argparse.Namespace) -> int:
     from ..errors import DesignError
-    from ..margins import unmet
+    from ..requirements import design_unmet
     from ..scenario import parse_assignments
     from ..triple import load_triple
 
@@ -73,7 +74,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
                                flight_tuning=False if args.no_flight_tuning else None)
         for line in design_report(design):
             print(line)
-        missed = unmet(design.robustness)
+        missed = design_unmet(design)
         if missed and not args.accept_unmet:
             more = f" (and {len(missed) - 1} more, listed above)" if len(missed) > 1 else ""
             raise DesignError(f"the {design.method} design is below its requirements: {missed[0]}{more}; nothing "
@@ -106,6 +107,7 @@ def design_report(design) -> list[str]:
         cl = max(abs(complex(*p)) for p in design.info["closed_loop_poles"])
         lines.append(f"fastest closed-loop pole |lambda| = {cl:.4g} rad/s")
     lines += margin_lines(design)
+    lines += requirement_lines(design)
     lines += [f"warning: {warning}" for warning in design.info.get("warnings", [])]
     tuning = design.info.get("flight_tuning")
     if tuning:
@@ -126,8 +128,6 @@ def design_report(design) -> list[str]:
 
 def margin_lines(design) -> list[str]:
     """The sampled-loop and plant-input margin block ``flightsmc design`` prints."""
-    from ..margins import EFFECTIVENESS_REQUIRED, MIL_GAIN_DB, MIL_PHASE_DEG, unmet
-
     sampled, rob = design.info.get("sampled"), design.robustness
     if not sampled or "disk_margin" not in rob:
         return []
@@ -148,10 +148,36 @@ def margin_lines(design) -> list[str]:
     both = dm["simultaneous"]
     lines.append(f"  {'all at once':<16} GM {both['gain_db']:6.3g} dB  PM {both['phase_deg']:6.3g} deg  "
                  f"effectiveness {rng(rob['effectiveness_range']['common'])}")
-    missed = unmet(rob)
-    lo, hi = EFFECTIVENESS_REQUIRED
-    head = f"MIL-F-9490D {MIL_GAIN_DB:g} dB / {MIL_PHASE_DEG:g} deg and effectiveness {lo:g}-{hi:g}"
-    lines.append(f"  {head}: " + ("met" if not missed else "not met - " + "; ".join(missed)))
+    from ..requirements import Requirements, design_unmet
+
+    req = design.info.get("requirements_stated") or Requirements().to_dict()
+    lo, hi = req["effectiveness"]
+    stated = (f"{req['gain_margin_db']:g} dB / {req['phase_margin_deg']:g} deg and effectiveness {lo:g}-{hi:g}")
+    default = Requirements()
+    head = ("MIL-F-9490D " if (req["gain_margin_db"], req["phase_margin_deg"]) == (default.gain_margin_db,
+                                                                               default.phase_margin_deg) else "")
+    missed = design_unmet(design)
+    lines.append(f"  {head}{stated}: " + ("met" if not missed else "not met - " + "; ".join(missed)))
+    return lines
+
+
+def requirement_lines(design) -> list[str]:
+    """The requirement table ``flightsmc design`` prints: each requirement, the design's figure, its bound and
+    whether it is met (hard ones refuse the design; predicted ones are reported)."""
+    rows = design.info.get("requirements") or []
+    if not rows:
+        return []
+
+    def fig(v) -> str:
+        return f"[{v[0]:.3g}, {v[1]:.3g}]" if isinstance(v, list) else f"{v:.4g}"
+
+    width = max(len(r["requirement"]) for r in rows)
+    lines = ["requirements (a hard one unmet refuses the design; a predicted one is reported):",
+             f"  {'requirement':<{width}}  {'figure':>16}  {'bound':>14}  {'kind':<9}  met"]
+    for r in rows:
+        unit = f" {r['unit']}" if r["unit"] else ""
+        lines.append(f"  {r['requirement']:<{width}}  {fig(r['value']) + unit:>16}  {fig(r['bound']) + unit:>14}  "
+                     f"{'hard' if r['hard'] else 'predicted':<9}  {'yes' if r['met'] else 'NO'}")
     return lines
 
 

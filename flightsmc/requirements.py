@@ -1,0 +1,225 @@
+"""What a design must meet, and the table that says whether it does: margins, effectiveness, RMS and limits.
+
+:class:`Requirements` states them once; every design (sliding-mode or baseline) is checked against the same
+ones by :func:`requirement_table`, on the loop it flies: its runtime law linearised over one controller
+period inside its boundary layer (:func:`~flightsmc.sampled.linearise_law`) on the plant held by ZOH.
+
+*Hard* requirements refuse a design (``flightsmc design`` exits 2 and writes nothing unless told to accept it):
+the sampled loop's decay at the controller rate, the balanced disk margins at the plant input (each input's
+loop and all at once; MIL-F-9490D asks 6 dB / 45°) and each input's effectiveness range (the matched
+uncertainty sliding modes are for). *Predicted* requirements are reported, not refused (the flight is the
+verdict): each output's RMS in the stated turbulence against its acceptable RMS, and in each turbulence level
+of ``limit_turbulence`` every input's kσ excursion inside its headroom from trim to the nearer stop and its 2σ
+rate inside its rate limit (:func:`~flightsmc.gusts.closed_loop_rms`, the MIL-F-8785C Dryden model at the
+triple's flight condition), and a stable controller.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .errors import DesignError
+from .flight_tuning import TURBULENCE_LEVELS, has_flight_condition
+from .gusts import DiscreteLoop, closed_loop_rms, flight_condition, gust_model_for
+from .ideal_model import unit_scale
+from .margins import EFFECTIVENESS_REQUIRED, MIL_GAIN_DB, MIL_PHASE_DEG
+from .margins import requirement_table as margin_rows
+from .margins import unmet as margin_unmet
+from .safe_io import expect
+from .sampled import SampledLoop
+from .triple import DesignTriple
+
+__all__ = ["Requirements", "requirement_table", "hard_unmet", "design_unmet", "predicted_unmet",
+           "DEFAULT_LIMIT_TURBULENCE"]
+
+#: The turbulence levels in which every input must stay inside its limits, by default.
+DEFAULT_LIMIT_TURBULENCE = ("light", "moderate")
+
+
+def _positive(value: Any, what: str, *, least: float = 0.0, closed: bool = False) -> float:
+    bad = isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)
+    if bad or value < least or (value == least and not closed):
+        raise DesignError(f"requirements: {what} must be a finite number {'>=' if closed else '>'} {least:g}, "
+                          f"got {value!r}")
+    return float(value)
+
+
+def _level(value: Any, what: str) -> str:
+    if value not in TURBULENCE_LEVELS:
+        raise DesignError(f"requirements: {what} must be one of {sorted(TURBULENCE_LEVELS)}, got {value!r}")
+    return str(value)
+
+
+@dataclass(frozen=True)
+class Requirements:
+    """The requirements a design is held to (module notes); the defaults are what a user can rely on.
+
+    Attributes
+    ----------
+    acceptable_rms : mapping of output name to float, optional
+        Acceptable RMS of each output in ``turbulence``, in its unit (rad, rad/s, ft/s). An output not named
+        gets a quarter of its unit's typical command (:func:`~flightsmc.ideal_model.unit_scale`: 0.0125 rad or
+        rad/s, 2.5 ft/s); the integrals of integral action get none.
+    turbulence : {"light", "moderate", "severe"}
+        The turbulence of ``acceptable_rms`` (:data:`~flightsmc.flight_tuning.TURBULENCE_LEVELS`).
+    limit_turbulence : tuple of str
+        The levels in which each input must stay inside its position headroom at ``limit_sigmas`` σ and its
+        2σ rate inside its rate limit.
+    limit_sigmas : float
+        k of the kσ excursion [-], at least 1.
+    gain_margin_db, phase_margin_deg : float
+        Least balanced disk margins at the plant input [dB], [deg], each input's loop and all at once.
+    effectiveness : (float, float)
+        The range of each input's effectiveness (a factor on the applied input, unknown to the law) over
+        which the sampled loop must stay stable with its required decay [-].
+    """
+
+    acceptable_rms: Mapping[str, float] | None = field(default=None, compare=False)
+    turbulence: str = "light"
+    limit_turbulence: tuple[str, ...] = DEFAULT_LIMIT_TURBULENCE
+    limit_sigmas: float = 3.0
+    gain_margin_db: float = MIL_GAIN_DB
+    phase_margin_deg: float = MIL_PHASE_DEG
+    effectiveness: tuple[float, float] = EFFECTIVENESS_REQUIRED
+
+    def __post_init__(self) -> None:
+        rms = self.acceptable_rms
+        if rms is not None:
+            expect(rms, Mapping, "requirements: acceptable_rms", DesignError, hint="a mapping like {'theta': 0.005}")
+            object.__setattr__(self, "acceptable_rms",
+                               {str(k): _positive(v, f"acceptable RMS of {k!r}") for k, v in rms.items()})
+        _level(self.turbulence, "turbulence")
+        levels = tuple(self.limit_turbulence)
+        for level in levels:
+            _level(level, "each of limit_turbulence")
+        object.__setattr__(self, "limit_turbulence", levels)
+        object.__setattr__(self, "limit_sigmas", _positive(self.limit_sigmas, "limit_sigmas", least=1.0, closed=True))
+        object.__setattr__(self, "gain_margin_db", _positive(self.gain_margin_db, "gain_margin_db"))
+        object.__setattr__(self, "phase_margin_deg", _positive(self.phase_margin_deg, "phase_margin_deg"))
+        lo, hi = (float(v) for v in self.effectiveness)
+        if not (0.0 <= lo <= 1.0 <= hi and math.isfinite(hi)):
+            raise DesignError(f"requirements: effectiveness must be a range [lo, hi] with 0 <= lo <= 1 <= hi, "
+                              f"got {self.effectiveness!r}")
+        object.__setattr__(self, "effectiveness", (lo, hi))
+
+    @classmethod
+    def from_options(cls, options: Mapping[str, Any]) -> Requirements:
+        """The requirements a design's keyword options state: ``output_scale`` (acceptable RMS),
+        ``turbulence`` and ``limit_sigmas`` (None or absent: the default)."""
+        given = {"acceptable_rms": options.get("output_scale"), "turbulence": options.get("turbulence"),
+                 "limit_sigmas": options.get("limit_sigmas")}
+        return cls(**{k: v for k, v in given.items() if v is not None})
+
+    def acceptable(self, triple: DesignTriple) -> dict[str, float]:
+        """The acceptable RMS of each measured output of ``triple`` (stated, or its default)."""
+        stated = dict(self.acceptable_rms or {})
+        unknown = sorted(set(stated) - set(triple.outputs))
+        if unknown:
+            raise DesignError(f"requirements: acceptable RMS of {unknown}, which are not outputs of the triple "
+                              f"{list(triple.outputs)}")
+        return {o: stated.get(o, 0.25 * unit_scale(triple.units.get(o, ""))) for o in triple.outputs}
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"acceptable_rms": dict(self.acceptable_rms or {}), "turbulence": self.turbulence,
+                "limit_turbulence": list(self.limit_turbulence), "limit_sigmas": self.limit_sigmas,
+                "gain_margin_db": self.gain_margin_db, "phase_margin_deg": self.phase_margin_deg,
+                "effectiveness": list(self.effectiveness)}
+
+
+def _row(requirement: str, value: Any, bound: Any, unit: str, met: bool, text: str, *, hard: bool) -> dict[str, Any]:
+    return {"requirement": requirement, "value": value, "bound": bound, "unit": unit, "met": bool(met),
+            "hard": hard, "text": text}
+
+
+def _predicted_rows(plant: DesignTriple, loop: SampledLoop, req: Requirements) -> list[dict[str, Any]]:
+    """RMS and limit rows of the module notes (none without a flight condition or the inputs' limits)."""
+    if not has_flight_condition(plant) or flight_condition(plant)[1] <= 0.0:  # no Dryden model in a hover
+        return []
+    law = loop.law
+    dloop = DiscreteLoop(H_x=law.A_c, H_y=law.B_c, C_u=law.C_c, D_u=law.D_c, T=loop.period)
+    op = plant.operating_point
+    u0 = dict(zip(plant.inputs, op.get("u0", [0.0] * plant.m), strict=True))
+    limits, rates = op["input_limits"], op["input_rate_limits"]
+    rows = []
+    levels = dict.fromkeys((req.turbulence, *req.limit_turbulence))
+    for level in levels:
+        severity, wind = TURBULENCE_LEVELS[level]
+        rms = closed_loop_rms(plant, dloop, gust_model_for(plant, severity=severity, windspeed_20ft_fps=wind))
+        if level == req.turbulence:
+            for o, bound in req.acceptable(plant).items():
+                v, unit = rms["outputs"][o], plant.units.get(o, "")
+                rows.append(_row(f"{o}: RMS, {level} turbulence", v, bound, unit, v <= bound,
+                                 f"{o}: predicted RMS {v:.3g} {unit} in {level} turbulence > acceptable {bound:.3g}",
+                                 hard=False))
+        if level not in req.limit_turbulence:
+            continue
+        k = req.limit_sigmas
+        for u in plant.inputs:
+            lo, hi = (float(x) for x in limits[u])
+            head = max(min(u0[u] - lo, hi - u0[u]), 1e-12)
+            pos, rate = k * rms["inputs"][u] / head, 2.0 * rms["input_rates"][u] / float(rates[u])
+            rows.append(_row(f"{u}: {k:g} sigma / headroom, {level}", pos, 1.0, "",
+                             pos <= 1.0, f"{u}: {k:g} sigma excursion is {pos:.3g} of its headroom in {level} "
+                             "turbulence", hard=False))
+            rows.append(_row(f"{u}: 2 sigma rate / limit, {level}", rate, 1.0, "",
+                             rate <= 1.0, f"{u}: 2 sigma rate is {rate:.3g} of its rate limit in {level} turbulence",
+                             hard=False))
+    return rows
+
+
+def requirement_table(plant: DesignTriple, loop: SampledLoop, sampled: Mapping[str, Any],
+                      robustness: Mapping[str, Any], req: Requirements | None = None) -> list[dict[str, Any]]:
+    """Each requirement of ``req`` (default :class:`Requirements`) on a design's loop, its figure and whether it
+    is met: one row each with ``requirement``, ``value``, ``bound``, ``unit``, ``met``, ``hard`` and ``text`` (the
+    shortfall in words).
+
+    Parameters
+    ----------
+    plant : DesignTriple
+        The plant the design flies (``design.plant``).
+    loop : SampledLoop
+        Its sampled loop at the controller rate (:func:`~flightsmc.sampled.design_loop`).
+    sampled : mapping
+        The loop's check (:func:`~flightsmc.sampled.check_design`).
+    robustness : mapping
+        The design's robustness with ``disk_margin`` and ``effectiveness_range`` (:mod:`flightsmc.margins`).
+    """
+    req = req or Requirements()
+    rate = float(sampled["decay_rate"])
+    rows = [_row(f"sampled loop decay at {sampled['hz']:g} Hz", rate, float(sampled["min_decay"]), "1/s",
+                 bool(sampled["ok"]), f"sampled loop decays at {rate:.4g} 1/s < {sampled['min_decay']:g} 1/s",
+                 hard=True)]
+    rows += [{**r, "hard": True} for r in margin_rows(robustness, gain_db=req.gain_margin_db,
+                                                      phase_deg=req.phase_margin_deg,
+                                                      effectiveness=req.effectiveness)]
+    if loop.law.q:
+        rho_c = float(np.max(np.abs(np.linalg.eigvals(loop.law.A_c))))
+        # Integrators (integral action) sit at 1: a controller is unstable when a mode grows.
+        rows.append(_row("controller's own spectral radius", rho_c, 1.0, "", rho_c <= 1.0 + 1e-9,
+                         f"the controller's own dynamics are unstable (spectral radius {rho_c:.6g})", hard=False))
+    return rows + _predicted_rows(plant, loop, req)
+
+
+def hard_unmet(rows: list[Mapping[str, Any]]) -> list[str]:
+    """The shortfall of each hard requirement not met, in the order of the table."""
+    return [r["text"] for r in rows if r.get("hard") and not r["met"]]
+
+
+def predicted_unmet(design: Any) -> list[str]:
+    """The predicted requirements a design does not meet (``info["requirements"]`` rows that are not hard)."""
+    return [r["text"] for r in design.info.get("requirements") or [] if r.get("hard") is False and not r["met"]]
+
+
+def design_unmet(design: Any) -> list[str]:
+    """The hard requirements a design does not meet: from its table (``info["requirements"]``), or for a design
+    file written before its table had a ``hard`` column, its margins against MIL-F-9490D and the effectiveness
+    range (:func:`~flightsmc.margins.unmet`)."""
+    rows = design.info.get("requirements") or []
+    if rows and all("hard" in r for r in rows):
+        return hard_unmet(rows)
+    return margin_unmet(design.robustness)

@@ -1,0 +1,116 @@
+"""Every design is held to stated requirements and says, requirement by requirement, whether it meets them.
+
+The table (:func:`flightsmc.requirements.requirement_table`) is read on the loop the design flies, so it applies to
+the sliding-mode designs and the LQG/LQI baselines alike. Its predicted rows are checked against properties of the
+linear sampled loop, not against numbers taken from the code.
+"""
+
+import json
+import math
+
+import pytest
+from reference_systems import f16_longitudinal_att, thesis_triple
+
+from flightsmc.cli import main
+from flightsmc.errors import DesignError
+from flightsmc.gusts import gust_model_for
+from flightsmc.methods import design
+from flightsmc.requirements import Requirements, design_unmet, predicted_unmet
+from flightsmc.smcdesign import SMCDesign, load_design
+
+
+def _rows(d, kind=None):
+    return {r["requirement"]: r for r in d.info["requirements"] if kind is None or r["hard"] == (kind == "hard")}
+
+
+def test_the_lqi_baseline_is_held_to_the_stated_acceptable_rms():
+    """The baseline's table uses the requirements it is given, not its Bryson scales (which it keeps)."""
+    req = Requirements(acceptable_rms={"theta": 0.005, "V": 1.2})
+    d = design(f16_longitudinal_att(), "lqi", requirements=req)
+    rows = _rows(d, "predicted")
+    assert rows["theta: RMS, light turbulence"]["bound"] == 0.005
+    assert rows["V: RMS, light turbulence"]["bound"] == 1.2
+    assert rows["q: RMS, light turbulence"]["bound"] == pytest.approx(0.25 * 0.05)  # a quarter of 0.05 rad/s
+    assert d.info["requirements_stated"]["acceptable_rms"] == {"theta": 0.005, "V": 1.2}
+    for r in rows.values():
+        assert r["met"] == (r["value"] <= r["bound"])
+    assert predicted_unmet(d) == [r["text"] for r in rows.values() if not r["met"]]
+
+
+def test_predicted_input_rms_scales_with_the_turbulence_intensity():
+    """A linear loop's response to the Dryden gusts scales with their RMS: at 5000 ft the MIL-F-8785C intensity of
+    every component is the probability-of-exceedance σ of its severity, so each input's kσ excursion and 2σ rate in
+    moderate turbulence are those in light turbulence times σ(moderate)/σ(light) (within 1e-6)."""
+    triple = f16_longitudinal_att()
+    d = design(triple, "lqg", requirements=Requirements())
+    light, moderate = (gust_model_for(triple, severity=s, windspeed_20ft_fps=w) for s, w in ((3, 15.0), (4, 30.0)))
+    assert light.sigma_u == pytest.approx(light.sigma_w) and moderate.sigma_u == pytest.approx(moderate.sigma_w)
+    ratio = moderate.sigma_w / light.sigma_w
+    rows = _rows(d, "predicted")
+    for u in triple.inputs:
+        for what in ("3 sigma / headroom", "2 sigma rate / limit"):
+            assert rows[f"{u}: {what}, moderate"]["value"] == pytest.approx(
+                ratio * rows[f"{u}: {what}, light"]["value"], rel=1e-6)
+
+
+def test_a_hard_requirement_the_design_misses_is_named_with_its_figure():
+    """Margins stated above what the design has: the design is below its requirements, and says by how much."""
+    d = design(f16_longitudinal_att(), "lqg", requirements=Requirements(phase_margin_deg=89.0))
+    pm = d.robustness["disk_margin"]["simultaneous"]["phase_deg"]
+    assert pm < 89.0
+    assert f"all inputs at once: phase margin {pm:.3g} deg < 89 deg" in design_unmet(d)
+    assert all(r["met"] for r in _rows(d, "hard").values() if "phase margin" not in r["requirement"])
+
+
+def test_thesis_examples_are_held_to_margins_and_effectiveness():
+    """A thesis triple has no flight condition: its table has the hard rows only (decay, disk margins per input and
+    all at once, effectiveness per input), with the MIL-F-9490D bounds."""
+    d = design(thesis_triple("thesis-4.9.2"))
+    rows = d.info["requirements"]
+    assert all(r["hard"] for r in rows)
+    names = [r["requirement"] for r in rows]
+    assert names[0].startswith("sampled loop decay") and "all inputs at once: phase margin" in names
+    assert {r["bound"] for r in rows if r["unit"] == "dB"} == {6.0}
+    assert {r["bound"] for r in rows if r["unit"] == "deg"} == {45.0}
+    assert [r["bound"] for r in rows if "effectiveness" in r["requirement"]] == [[0.5, 1.5]] * d.triple.m
+
+
+def test_the_design_file_carries_the_table_at_its_top(tmp_path):
+    d = design(f16_longitudinal_att(), "lqi")
+    d.save(tmp_path / "d.json")
+    data = json.loads((tmp_path / "d.json").read_text())
+    assert [r["met"] for r in data["requirements"]] == [r["met"] for r in d.info["requirements"]]
+    assert "requirements" not in data["info"]
+    assert load_design(tmp_path / "d.json").info["requirements"] == data["requirements"]
+    data["requirements"] = [{"requirement": "x", "met": "yes"}]
+    with pytest.raises(DesignError, match="requirements must be a list of objects with 'requirement'"):
+        SMCDesign.from_dict(data)
+
+
+def test_design_command_prints_the_requirement_table(tmp_path, capsys):
+    path = tmp_path / "t.json"
+    path.write_text(json.dumps(f16_longitudinal_att().to_dict()))
+    assert main(["design", str(path), "--method", "lqi", "--output-scale", "theta=0.005", "-o",
+                 str(tmp_path / "d.json")]) == 0
+    out = capsys.readouterr().out
+    assert "requirements (a hard one unmet refuses the design" in out
+    line = next(ln for ln in out.splitlines() if ln.strip().startswith("theta: RMS, light turbulence"))
+    assert "0.005 rad" in line and line.split()[-1] in ("yes", "NO")
+
+
+@pytest.mark.parametrize("given, message", [
+    ({"turbulence": "heavy"}, "turbulence must be one of"),
+    ({"limit_turbulence": ("light", "gusty")}, "each of limit_turbulence must be one of"),
+    ({"effectiveness": (1.2, 2.0)}, "0 <= lo <= 1 <= hi"),
+    ({"acceptable_rms": {"theta": -1.0}}, "acceptable RMS of 'theta' must be a finite number > 0"),
+    ({"limit_sigmas": 0.5}, "limit_sigmas must be a finite number >= 1"),
+    ({"phase_margin_deg": math.nan}, "phase_margin_deg must be a finite number > 0"),
+])
+def test_nonsense_requirements_are_refused(given, message):
+    with pytest.raises(DesignError, match=message):
+        Requirements(**given)
+
+
+def test_an_acceptable_rms_of_an_output_the_triple_lacks_is_refused():
+    with pytest.raises(DesignError, match=r"acceptable RMS of \['alpha'\], which are not outputs"):
+        design(f16_longitudinal_att(), "lqg", requirements=Requirements(acceptable_rms={"alpha": 0.01}))
