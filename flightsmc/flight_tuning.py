@@ -33,20 +33,30 @@ import scipy.linalg as sla
 from .errors import DesignError
 from .gusts import DiscreteLoop, GustModel, flight_condition, gust_inputs, gust_model_for
 from .ideal_model import unit_scale
+from .search import INFEASIBLE
 from .triple import DesignTriple
 
-__all__ = ["FlightObjective", "FlightTuningOptions",
+__all__ = ["FlightObjective", "FlightTuningOptions", "speed_penalty",
            "TuningProblem", "TURBULENCE_LEVELS", "INFEASIBLE", "disk_margin_fast", "staged_search",
            "has_flight_condition", "input_limits_known", "tuning_problems", "check_tuning_extras", "plant_labels",
            "tuning_decay_rate", "default_sensor_noise", "DEFAULT_NOISE_FRACTION"]
 
-#: The cost of an infeasible candidate (unstable or too slowly decaying sampled loop): above any
-#: feasible cost, so that a search never prefers one.
-INFEASIBLE = 1e9
 
 #: Weight of a kσ input excursion beyond its headroom, or a 2σ rate beyond its limit (a steep wall on
 #: top of the quadratic cost of actuator use).
 LIMIT_WEIGHT = 100.0
+#: Weight of a tuning's speed bound overrun (:func:`speed_penalty`).
+SPEED_WEIGHT = 1e4
+
+
+def speed_penalty(speed: float, bound: float) -> float:
+    """SPEED_WEIGHT (e + 100 e²), e = speed/bound - 0.999 > 0: a steep wall at a tuning's bound on its fastest pole
+    (a compensator integrated by Heun steps must stay slow against the controller rate), a thousandth inside it so
+    that the optimum is inside, and a wall the cost is continuous across, so that a search from a first design
+    past it walks back inside by comparisons a rounding does not flip (an infinite wall ties every point beyond
+    it)."""
+    e = max(0.0, float(speed) / float(bound) - 0.999)
+    return SPEED_WEIGHT * e * (1.0 + 100.0 * e)
 
 #: Turbulence levels a design can be tuned for: (MIL-F-8785C severity index, wind at 20 ft [ft/s]),
 #: the presets of :mod:`flightsmc.flight.closed_loop`.
@@ -421,18 +431,19 @@ class TuningProblem:
         return out
 
 
-def staged_search(cost: Any, starts: Sequence[np.ndarray], evals: int, *, minimise: Any, restarts: int = 0
-                  ) -> tuple[np.ndarray, dict[str, Any]]:
-    """Minimise ``cost(x, factors)`` in two stages: on the nominal plant alone (``factors=(1.0,)``) from
-    the best of ``starts`` with 60 % of ``evals``, then on every effectiveness factor of the objective
-    from that optimum with the rest. A first design whose loop does not survive the degraded plant
-    would otherwise leave the whole search in the infeasible region; when the second stage finds no
-    feasible point the nominal optimum is kept and the report says so. Each of ``restarts`` then runs
-    the second stage again from the optimum so far with a fresh start (``evals // 2`` evaluations):
-    Nelder–Mead's simplex collapses in the 19 dimensions of the F-16's observer tuning, and where it
-    stops then depends on rounding: two linearisations 6e-11 apart ended at costs 18.9 and 19.9 and
-    flew pitch-attitude RMS 1.8 and 3.8 mrad; after one restart five linearisations 1e-11 apart
-    ended at 18.381-18.388.
+def staged_search(cost: Any, starts: Sequence[np.ndarray], evals: int, *, restarts: int = 0,
+                  scale: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    """Minimise ``cost(x, factors)`` in two stages (:func:`~flightsmc.search.simplex_search`, Nelder–Mead comparing
+    costs with a tolerance, from the best of ``starts`` snapped to a grid): on the nominal plant alone
+    (``factors=(1.0,)``) with 60 % of ``evals``, then on every effectiveness factor of the objective from that
+    optimum with the rest. A first design whose loop does not survive the degraded plant would otherwise leave
+    the whole search in the infeasible region; when the second stage finds no feasible point the nominal optimum
+    is kept and the report says so. Each of ``restarts`` runs the second stage again from the optimum so far with
+    a fresh simplex (``evals // 2`` evaluations): the simplex collapses in the 19 dimensions of the F-16's
+    observer tuning, and a restart opens it again.
+
+    ``scale`` is each parameter's scale (default :func:`~flightsmc.search.search_scale` of the start): the
+    simplex's first edges, its stopping size and the start's grid (:func:`~flightsmc.search.snapped`).
 
     Returns
     -------
@@ -441,24 +452,25 @@ def staged_search(cost: Any, starts: Sequence[np.ndarray], evals: int, *, minimi
         ``cost_initial``, ``cost_nominal``, ``cost`` (the full objective, or None), ``evaluations``,
         ``robust_to_effectiveness`` (whether the second stage found a feasible point).
     """
-    costs = [cost(x, (1.0,)) for x in starts]
-    x0 = starts[int(np.argmin(costs))]
-    J0 = float(min(costs))
-    res1 = minimise(lambda x: cost(x, (1.0,)), x0, max(int(0.6 * evals), 50))
-    x1, J1 = (res1.x, float(res1.fun)) if res1.fun < J0 else (x0, J0)
-    J1_full = cost(x1)
-    res2 = minimise(cost, x1, max(evals - int(0.6 * evals), 50))
-    x2, J2 = (res2.x, float(res2.fun)) if res2.fun < J1_full else (x1, float(J1_full))
-    nfev = len(starts) + int(res1.nfev) + int(res2.nfev) + 1
-    for _ in range(restarts if J2 < INFEASIBLE else 0):
-        res = minimise(cost, x2, max(evals // 2, 50))
-        nfev += int(res.nfev)
-        if res.fun < J2:
-            x2, J2 = res.x, float(res.fun)
-    robust = J2 < INFEASIBLE
-    return (x2 if robust else x1), {"cost_initial": J0, "cost_nominal": J1, "cost": J2 if robust else None,
-                                   "evaluations": nfev,
-                                   "robust_to_effectiveness": bool(robust)}
+    from .search import SearchResult, best_start, search_scale, simplex_search, snapped
+
+    nominal = lambda x: cost(x, (1.0,))  # noqa: E731
+    scales = [search_scale(x) if scale is None else np.asarray(scale, float) for x in starts]
+    first = best_start(nominal, [snapped(x, s) for x, s in zip(starts, scales, strict=True)])
+    given = scale
+    scale = search_scale(first.x) if scale is None else np.asarray(scale, float)
+    s1 = simplex_search(nominal, first, scale, max(int(0.6 * evals), 50))
+    full = SearchResult(s1.x, float(cost(s1.x)), 1)
+    best = simplex_search(cost, full, scale, max(evals - int(0.6 * evals), 50))
+    nfev = first.evaluations + s1.evaluations + 1 + best.evaluations
+    for _ in range(restarts if best.cost < INFEASIBLE else 0):
+        again = simplex_search(cost, best, search_scale(best.x) if given is None else given, max(evals // 2, 50))
+        nfev += again.evaluations
+        best = again
+    robust = best.cost < INFEASIBLE
+    return (best.x if robust else s1.x), {"cost_initial": first.cost, "cost_nominal": s1.cost,
+                                          "cost": best.cost if robust else None, "evaluations": nfev,
+                                          "robust_to_effectiveness": bool(robust)}
 
 
 #: Least decay rate [1/s] of a tuned loop with integral action (e⁻¹ in 50 s). The tuning drives the slowest mode

@@ -8,23 +8,15 @@ M0.45/10000 ft and M0.50/15000 ft with light Dryden turbulence.
 Purpose: the observer-based output-feedback SMC of thesis Chapter 6 with integral action on the
 pitch-attitude and airspeed errors (an integral sliding surface on the triple augmented with their
 integrals, :mod:`flightsmc.integral`) and model following of the output error (§7.3.1): a
-pitch-attitude doublet then an airspeed step, tracked through an LQR ideal model. The design's free
-parameters (K, K_s, A22s) are tuned for flight in light turbulence (:mod:`flightsmc.smc.observer_tuning`):
-acceptable RMS 5 mrad of pitch attitude and 1.2 ft/s of airspeed, each input inside its limits (a
-2.5σ excursion within the headroom to the stop), the nominal and a 0.6-effectiveness plant, scored at
-the design point and on the linearisations of the two other points flown with a 0.05 s elevator and a
-0.5 s throttle lag (the slowest actuators the campaigns draw), so that gains good at M0.30 do not
-limit-cycle at the faster points; every mode decays at 0.045 1/s or faster, and the search is restarted
-three times from its optimum. The boundary layer and the switching gain are given, δ = 30 and K_γ = 0.3
-(eq. 6.10, ``method_options``: the observer's alone): an injection gain K_γ/δ = 0.01 on σ inside the layer,
-and ‖σ‖ outside it on 50-70 % of the steps, where the injection nears its bound ρ = K_γ (the observer's
-sliding mode acts on the gusts, with a bound below them). From that start the tuning reaches a loop of lower
-cost (69.8) than from the boundary-layer rule's (71.8 with these scales); it flies better than the LQG on
-every seed set tried, with the throttle rate-limited on at most 8.5 % of the steps (issue-13 note). It is
-tuned for noise-free sensors: with the campaigns' sensor noise the throttle is rate-limited on 13-17 % of the
-steps (the LQG on under 1 %). The controller runs at 60 Hz (the F-16's digital flight control computer
-runs at 64 Hz) against JSBSim's 120 Hz; one Rerun recording and one metrics JSON per flight point.
-``--method lqg`` flies the LQG baseline on the same flights.
+pitch-attitude doublet then an airspeed step, tracked through an LQR ideal model. Requirements: acceptable
+RMS 5 mrad of pitch attitude and 1.2 ft/s of airspeed in light turbulence, each input's 2.5σ excursion inside
+its headroom, held at the design point and at the two other points flown with a 0.05 s elevator and a 0.5 s
+throttle lag (the slowest actuators the campaigns draw), every mode decaying at 0.045 1/s or faster; the
+design's free parameters (K, K_s, A22s) are tuned to them (:mod:`flightsmc.smc.observer_tuning`). The
+boundary layer and switching gain are given, δ = 30 and K_γ = 0.3 (eq. 6.10, the observer's alone): an
+injection gain K_γ/δ = 0.01 on σ inside the layer. The controller runs at 60 Hz (the F-16's digital flight
+control computer runs at 64 Hz) against JSBSim's 120 Hz; one Rerun recording and one metrics JSON per flight
+point. ``--method lqg`` flies the LQG baseline on the same flights, held to the same requirements.
 
     python scenarios/f16_longitudinal.py --out out/f16_longitudinal [--duration 60] [--seed 0] [--spawn]
 """

@@ -211,7 +211,7 @@ def test_a_misnamed_tuning_output_is_refused_not_a_skipped_tuning(method):
 
 
 def test_staged_search_restarts_never_raise_the_cost_and_count_their_evaluations():
-    # A narrow valley (Rosenbrock) in which Nelder-Mead stalls: each restart starts a fresh simplex at the optimum
+    # A narrow valley (Rosenbrock) in which the simplex stalls: each restart starts a fresh simplex at the optimum
     # so far and is kept only if it is lower; the report counts every evaluation.
     import scipy.optimize as so
 
@@ -221,17 +221,14 @@ def test_staged_search_restarts_never_raise_the_cost_and_count_their_evaluations
         calls.append(1)
         return float(so.rosen(x))
 
-    def minimise(f, x, n):
-        return so.minimize(f, x, method="Nelder-Mead", options={"maxfev": n, "xatol": 1e-10, "fatol": 1e-12})
-
     starts = [np.full(6, -1.2)]
     reports = []
     for restarts in (0, 2):
         calls.clear()
-        x, rep = staged_search(cost, starts, 600, minimise=minimise, restarts=restarts)
+        x, rep = staged_search(cost, starts, 600, restarts=restarts)
         assert rep["evaluations"] == len(calls) and rep["cost"] == pytest.approx(float(so.rosen(x)), rel=1e-12)
         reports.append(rep)
-    assert reports[1]["cost"] <= reports[0]["cost"]
+    assert reports[1]["cost"] <= reports[0]["cost"] < reports[0]["cost_initial"]
     assert reports[1]["evaluations"] > reports[0]["evaluations"]
 
 
@@ -308,7 +305,7 @@ def test_limit_sigmas_is_the_k_of_the_position_term():
     from flightsmc.methods import design
 
     triple = linearise(trim("f16", "mach=0.30,alt_ft=5000"), "longitudinal_att")
-    loop = _loop(design(triple, "static", tuning_evals=100))
+    loop = _loop(design(triple, "static", tuning_evals=100, limit_sigmas=4.0))  # tuned to keep 4σ inside
     p3, p4 = (TuningProblem(triple, 60.0, FlightObjective(limit_sigmas=k)) for k in (3.0, 4.0))
     used = [p3.turbulence_rms(loop, g)[1] / p3.headroom for g in p3.objective.effectiveness]
     assert max(4.0 * float(np.max(u)) for u in used) < 1.0

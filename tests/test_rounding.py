@@ -6,9 +6,10 @@ observer) and the untuned static design of the c172x's lateral channel are held 
 scenario's design, made as the scenario makes it (trimmed and linearised at its design point and at its tuning
 points, every linearisation perturbed), is held to tolerances stated against its requirements: the predicted RMS of
 each output against its acceptable RMS, each input's kσ excursion and 2σ rate against its headroom and rate limit,
-the disk phase margin in degrees and the slowest decay rate of the loop. The scenarios whose design still moves are
-listed in ``STILL_MOVING`` with what moved. Not covered either: the §5.5.1 compensator (Nelder–Mead on K(W)) and
-the §6.7.2 observer (Levenberg–Marquardt stopped on its budget along a family of equally normal closed loops).
+the disk phase margin in degrees and the slowest decay rate of the loop (the flight tunings' search compares costs
+with a tolerance from a start on a grid, :mod:`flightsmc.search`). Not covered: the §5.5.1 compensator
+(Nelder–Mead on K(W)) and the §6.7.2 observer (Levenberg–Marquardt stopped on its budget along a family of equally
+normal closed loops).
 """
 
 import dataclasses
@@ -115,19 +116,7 @@ def _requirement_figures(d) -> dict[str, tuple[float, float]]:
     return out
 
 
-#: Shipped scenarios whose design still hinges on rounding, and what moved (measured here). Not run: the cases are
-#: known to fail and the main job's three designs take a minute and a half.
-STILL_MOVING = {
-    "f16_longitudinal": "the main job's observer tuning (Nelder-Mead in 19 parameters from an infeasible start, its "
-                        "cost nearly flat in the pitch attitude) ended at costs 69.58 and 70.10 from linearisations "
-                        "1e-9 apart, with disk phase margins 55.7 and 45.3 deg",
-    "c172x_lateral": "the static tuning (Powell from the first design) ended at costs 10.57 and 24.96 from "
-                     "linearisations 1e-9 apart, with predicted roll-attitude RMS 3.9 and 17.6 mrad: a line search "
-                     "converged to costs equal to 13 digits picks its point by the last digit, and the next search "
-                     "direction meets the sliding-pole region's wall elsewhere",
-}
-SCENARIOS = [pytest.param(n, marks=pytest.mark.xfail(reason=STILL_MOVING[n], run=False)) if n in STILL_MOVING else n
-             for n in scenario_names() if n != "thesis_static_linear"]  # that one is thesis 4.9.2, above
+SCENARIOS = [n for n in scenario_names() if n != "thesis_static_linear"]  # that one is thesis 4.9.2, above
 
 
 @pytest.mark.slow

@@ -23,11 +23,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize as so
 
 from ..canonical import CanonicalForm
 from ..errors import DesignError
-from ..flight_tuning import INFEASIBLE, TuningProblem, staged_search
+from ..flight_tuning import INFEASIBLE, TuningProblem, speed_penalty, staged_search
 from ..gusts import DiscreteLoop
 from ..robust import PoleRegion
 from ..sampled import SurfaceLawTemplate
@@ -167,13 +166,15 @@ def tune_compensator(problem: TuningProblem, cf: CanonicalForm, q: int, K_hat0: 
                      region: PoleRegion, compensator_region: PoleRegion, max_pole: float, K_g: float,
                      K_a: float, delta: float | None, boundary_sigmas: float, evals: int = 1500,
                      restarts: int = 0, others: Sequence[TuningProblem] = ()) -> TunedCompensator:
-    """Refine K̂1, K2, K_c2 (when they act), β and the rates γ from a first design (Powell's method on the flight
-    cost, ``evals`` evaluations and half as many per restart: deterministic). The law is scored on ``problem``'s
+    """Refine K̂1, K2, K_c2 (when they act), β and the rates γ from a first design (the flight tunings' search,
+    :func:`~flightsmc.flight_tuning.staged_search`, ``evals`` evaluations and half as many per restart:
+    deterministic, and the same on any machine). The law is scored on ``problem``'s
     plant and on each of ``others``, the costs added.
 
     Constraints (an infeasible cost otherwise): eig(Â1 - B̂1 K̂1 Ĉ1) in ``region`` (the assignable sliding poles,
     eq. 5.12), eig(H) in ``compensator_region`` and within ``max_pole`` (the Heun step stays accurate), every
-    continuous closed-loop pole within ``max_pole``, every reaching rate within max_pole/3 and the matched bound
+    continuous closed-loop pole within ``max_pole`` and every reaching rate within max_pole/3 (steep penalties
+    beyond those two, :func:`~flightsmc.flight_tuning.speed_penalty`), and the matched bound
     K_g < 1/k of eq. 5.22 (k = ‖F̃C̃‖ ‖(F̃C̃B̃)⁻¹‖). The cost is the worse of the loop without the switching term
     and with its gain κ = ρ(0)/δ at s = 0 (``K_a``, ``K_g``; ``delta``, or ``boundary_sigmas`` times the predicted
     RMS of ‖s‖ when None), the two ends of the boundary layer's sector.
@@ -228,8 +229,6 @@ def tune_compensator(problem: TuningProblem, cf: CanonicalForm, q: int, K_hat0: 
             gain = np.hstack([loop.C_u, loop.D_u])
             speed = max(float(np.max(np.abs(np.linalg.eigvals(g.A_t + g.B_t @ gain @ g.C_t)))),
                         float(np.max(np.abs(comp))))
-            if speed > max_pole or float(np.max(gamma)) > max_pole / 3:
-                return INFEASIBLE * (1.0 + speed / max_pole + float(np.max(gamma)) / max_pole)
             # The other end of the boundary layer's sector: the switching term's gain κ = ρ(0)/δ at s = 0, with
             # δ as the design will set it. A surface with a large compensator gain K_c has a large ‖F̃C̃‖, so a
             # large ρ(0) and κ: the sampled loop a design is verified on, and flies.
@@ -237,7 +236,8 @@ def tune_compensator(problem: TuningProblem, cf: CanonicalForm, q: int, K_hat0: 
             loops = [loop, compensator_loop(B, C, g, problem.T, kappa)]
         except (np.linalg.LinAlgError, DesignError):
             return INFEASIBLE
-        return sum(p.cost(loops, factors=factors) for p in (problem, *others))
+        return (sum(p.cost(loops, factors=factors) for p in (problem, *others))
+                + speed_penalty(speed, max_pole) + speed_penalty(float(np.max(gamma)), max_pole / 3))
 
     logit = lambda b: math.log(min(max(b, 1e-3), 1 - 1e-3) / (1 - min(max(b, 1e-3), 1 - 1e-3)))  # noqa: E731
     head = np.concatenate([K_hat0.ravel(), K2_0.ravel() if free else [], Kc2_0.ravel() if free else []])
@@ -245,8 +245,7 @@ def tune_compensator(problem: TuningProblem, cf: CanonicalForm, q: int, K_hat0: 
     starts = [np.concatenate([head, [logit(beta0)], np.log(np.maximum(gamma0, 1e-4))])]
     starts += [np.concatenate([head, [logit(b)], np.full(m, math.log(max(gm, 1e-4)))])
                for b in (beta0, 0.5, 0.0) for gm in (float(np.max(gamma0)), 3.0, 1.0, 0.3, 0.1)]
-    x, stages = staged_search(cost, starts, evals, restarts=restarts, minimise=lambda f, x_, n: so.minimize(
-        f, x_, method="Powell", options={"maxfev": n, "xtol": 1e-4, "ftol": 1e-7}))
+    x, stages = staged_search(cost, starts, evals, restarts=restarts)
     K_hat, K2, Kc2, beta, gamma = unpack(x)
     K_hat, Kc2, D2 = balanced(cf, C, K_hat, K2, Kc2, D2, F2)
     g = compensator_gains(A, B, C, cf, K_hat, K2, Kc2, D2, beta=beta, gamma=gamma, alpha=alpha, F2=F2)

@@ -23,10 +23,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.optimize as so
 
 from ..canonical import RegularForm, observer_canonical_form, observer_coordinates
-from ..flight_tuning import INFEASIBLE, TuningProblem, staged_search
+from ..flight_tuning import INFEASIBLE, TuningProblem, speed_penalty, staged_search
 from ..gusts import DiscreteLoop
 from .observer_equations import lyapunov_P2, observer_gain
 
@@ -109,7 +108,8 @@ def tune_observer(problem: TuningProblem, rf: RegularForm, K0: np.ndarray, K_s0:
                   g0: float, *, alpha: float, zero_re_max: float, sliding_re_max: float, max_pole: float,
                   evals: int = 1500, restarts: int = 0, others: Sequence[TuningProblem] = ()
                   ) -> tuple[ObserverParameters, dict]:
-    """Refine (Λ, K_s, A22s, g) from a first design by Nelder–Mead on the flight cost (module notes).
+    """Refine (Λ, K_s, A22s, g) from a first design by the flight tunings' search on the flight cost (module notes,
+    :func:`~flightsmc.flight_tuning.staged_search`).
 
     The zeros of (A, K, C) stay left of ``zero_re_max``, the sliding poles left of ``sliding_re_max``,
     every continuous closed-loop pole within ``max_pole``; ``evals`` cost evaluations in all (and half
@@ -147,27 +147,26 @@ def tune_observer(problem: TuningProblem, rf: RegularForm, K0: np.ndarray, K_s0:
                 + max(0.0, float(np.max(par.sliding.real)) - sliding_re_max))
         if viol > 0:
             return INFEASIBLE * (1.0 + viol)
-        loops, worst_comp = [], -math.inf
+        loops, worst_comp, speed = [], -math.inf, 0.0
         for level in INJECTION_LEVELS:
             G_nu = level * par.G_nu
             loop, A_c = observer_loop(A, B, C, par.K, par.L, par.S, par.G_l, G_nu, problem.T)
             # The compensator's own poles and the observer error poles eig(A - L_i C) (those of the
-            # closed loop besides the sliding poles and -α/2) within max_pole: Heun steps stay accurate.
+            # closed loop besides the sliding poles and -α/2) within max_pole (a steep penalty beyond):
+            # Heun steps stay accurate.
             comp = np.linalg.eigvals(A_c)
             obs = np.linalg.eigvals(A - (par.L + par.K @ G_nu) @ C)
-            speed = max(float(np.max(np.abs(comp))), float(np.max(np.abs(obs))))
-            if speed > max_pole:
-                return INFEASIBLE * (1.0 + speed / max_pole)
+            speed = max(speed, float(np.max(np.abs(comp))), float(np.max(np.abs(obs))))
             worst_comp = max(worst_comp, float(np.max(comp.real)))
             loops.append(loop)
         unstable = max(worst_comp, 0.0)
-        return sum(p.cost(loops, controller_unstable=unstable, factors=factors) for p in (problem, *others))
+        return (sum(p.cost(loops, controller_unstable=unstable, factors=factors) for p in (problem, *others))
+                + speed_penalty(speed, max_pole))
 
     # Start from the first design's K, K_s and A22s, with the injection gain of least cost among a few
     # decades (the first design's δ is chosen for speed, not for flight: its gain can be far too high).
     starts = [np.concatenate([x0[:-1], [math.log(gs)]]) for gs in (g0, 1.0, 0.3, 3.0, 0.1, 10.0, 0.01)]
-    x, stages = staged_search(cost, starts, evals, restarts=restarts, minimise=lambda f, x_, n: so.minimize(
-        f, x_, method="Nelder-Mead", options={"maxfev": n, "xatol": 1e-5, "fatol": 1e-6, "adaptive": True}))
+    x, stages = staged_search(cost, starts, evals, restarts=restarts)
     par = unpack(x)
     loop, _ = observer_loop(A, B, C, par.K, par.L, par.S, par.G_l, par.G_nu, problem.T)
     return par, stages | {"predicted": problem.report(loop)}

@@ -22,10 +22,9 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-import scipy.optimize as so
 
 from ..canonical import CanonicalForm
-from ..flight_tuning import INFEASIBLE, TuningProblem, staged_search
+from ..flight_tuning import INFEASIBLE, TuningProblem, speed_penalty, staged_search
 from ..gusts import DiscreteLoop
 from ..robust import PoleRegion
 
@@ -49,13 +48,14 @@ def tune_static(problem: TuningProblem, cf: CanonicalForm, K0: np.ndarray, F2: n
                 alpha: float, gamma0: float, beta0: float, region: PoleRegion, max_pole: float,
                 evals: int = 1200, restarts: int = 0, others: Sequence[TuningProblem] = ()
                 ) -> tuple[np.ndarray, float, np.ndarray, dict]:
-    """Refine the surface gain K, β and the per-channel rates γ from a first design (Powell's method on
-    the flight cost from the best of a grid of starts, :func:`~flightsmc.flight_tuning.staged_search`,
-    ``evals`` evaluations and half as many per restart: deterministic). The law is scored on ``problem``'s
+    """Refine the surface gain K, β and the per-channel rates γ from a first design (the flight tunings' search
+    from the best of a grid of starts, :func:`~flightsmc.flight_tuning.staged_search`, ``evals`` evaluations and
+    half as many per restart: deterministic, and the same on any machine). The law is scored on ``problem``'s
     plant and on each of ``others``, the costs added.
 
     The assignable sliding poles eig(Ã11 - A122 K C̃1) (eq. 4.58) stay in ``region``, every
-    closed-loop pole within ``max_pole`` and every reaching rate γ_i within max_pole/3 (the cap of
+    closed-loop pole within ``max_pole`` and every reaching rate γ_i within max_pole/3 (steep penalties beyond,
+    :func:`~flightsmc.flight_tuning.speed_penalty`) (the cap of
     :func:`~flightsmc.smc.static.default_reach_rate`): a loop much faster than the linearised
     actuators meets their unmodelled lags and rate limits (the c172x aileron reached at 30 rad/s
     and sat at its stops 60 % of the time in light turbulence).
@@ -96,16 +96,14 @@ def tune_static(problem: TuningProblem, cf: CanonicalForm, K0: np.ndarray, F2: n
         except np.linalg.LinAlgError:
             return INFEASIBLE
         speed = float(np.max(np.abs(np.linalg.eigvals(A + B @ loop.D_u @ C))))
-        if speed > max_pole or float(np.max(gamma)) > max_pole / 3:
-            return INFEASIBLE * (1.0 + speed / max_pole + float(np.max(gamma)) / max_pole)
-        return sum(p.cost([loop], factors=factors) for p in (problem, *others))
+        return (sum(p.cost([loop], factors=factors) for p in (problem, *others))
+                + speed_penalty(speed, max_pole) + speed_penalty(float(np.max(gamma)), max_pole / 3))
 
     # Starts: the first design's K with a grid of β and (common) rates; the search runs from the best.
     logit = lambda b: math.log(min(max(b, 1e-3), 1 - 1e-3) / (1 - min(max(b, 1e-3), 1 - 1e-3)))  # noqa: E731
     starts = [np.concatenate([K0.ravel(), [logit(b)], np.full(m, math.log(max(g, 1e-4)))])
               for b in (beta0, 0.5, 0.0) for g in (gamma0, 3.0, 1.0, 0.3, 0.1)]
-    x, stages = staged_search(cost, starts, evals, restarts=restarts, minimise=lambda f, x_, n: so.minimize(
-        f, x_, method="Powell", options={"maxfev": n, "xtol": 1e-4, "ftol": 1e-7}))
+    x, stages = staged_search(cost, starts, evals, restarts=restarts)
     K, F, G_l, beta, gamma = matrices(x)
     return K, beta, gamma, stages | {
                             "gamma": gamma.tolist(), "beta": beta,
