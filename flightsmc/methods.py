@@ -167,7 +167,7 @@ MAX_DESIGN_STATES = 60
 #: The requirement options of a flight-tuned method (:class:`~flightsmc.requirements.Requirements`): for it,
 #: ``output_scale`` is each output's acceptable RMS (for the baselines it is Bryson's scale, for model following
 #: a shaping scale).
-_REQUIREMENT_OPTIONS = {"output_scale": "acceptable_rms", "turbulence": "turbulence", "limit_sigmas": "limit_sigmas"}
+_REQUIREMENT_OPTIONS = ("output_scale", "turbulence", "limit_sigmas", "decay_rate")
 
 
 def _tuned(entry: Method) -> bool:
@@ -188,7 +188,8 @@ def design(triple: DesignTriple, method_name: str = "auto", *, region: str | Pol
 
     ``requirements`` (:class:`~flightsmc.requirements.Requirements`) is what the design is held to and reported
     against (``info["requirements"]``); a flight-tuned method (static, compensator, observer) is also tuned for
-    its acceptable RMS, turbulence and kσ where no option names them. Default: the requirements the options
+    its acceptable RMS, turbulence, kσ and decay rate where no option names them (the plant set of its flight
+    points is linearised by :func:`flightsmc.scenario.design_for`). Default: the requirements the options
     state (``output_scale``, ``turbulence``, ``limit_sigmas``; for the baselines ``output_scale`` is also their
     Bryson scale), except model following's (:attr:`Method.states_requirements`), else the defaults.
 
@@ -226,8 +227,8 @@ def design(triple: DesignTriple, method_name: str = "auto", *, region: str | Pol
     if requirements is not None:
         expect(requirements, Requirements, "requirements", DesignError, hint="a flightsmc.requirements.Requirements")
         if _tuned(entry):
-            stated = requirements.to_dict() | {"acceptable_rms": requirements.acceptable_rms}
-            given = {k: stated[field] for k, field in _REQUIREMENT_OPTIONS.items() if stated[field]} | given
+            stated = requirements.tuning_options()
+            given = {k: stated[k] for k in _REQUIREMENT_OPTIONS if k in stated} | given
     opts = entry.make_options(given)  # the options' own checks first: their messages name the option
     req = requirements or (Requirements.from_options(given) if entry.states_requirements else Requirements())
     # None options are left at their defaults, so a design from here always has a rate to fly at.

@@ -77,6 +77,15 @@ class Requirements:
     effectiveness : (float, float)
         The range of each input's effectiveness (a factor on the applied input, unknown to the law) over
         which the sampled loop must stay stable with its required decay [-].
+    decay_rate : float, optional
+        Least decay rate of a tuned loop [1/s] (default: the tuning's, 0.02 1/s with integral action and
+        0.01 1/s without, :func:`~flightsmc.flight_tuning.tuning_decay_rate`).
+    flight_points : tuple of str
+        Other flight points (``mach=0.45,alt_ft=10000``) the design must hold on: the triple's channel trimmed
+        and linearised there, scored by the tuning beside the design point.
+    actuator_tau_s : mapping of input name to float, optional
+        First-order lags [s] on those inputs of the plants of ``flight_points`` (actuators slower than the
+        linearisation's).
     """
 
     acceptable_rms: Mapping[str, float] | None = field(default=None, compare=False)
@@ -86,6 +95,9 @@ class Requirements:
     gain_margin_db: float = MIL_GAIN_DB
     phase_margin_deg: float = MIL_PHASE_DEG
     effectiveness: tuple[float, float] = EFFECTIVENESS_REQUIRED
+    decay_rate: float | None = None
+    flight_points: tuple[str, ...] = ()
+    actuator_tau_s: Mapping[str, float] | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         rms = self.acceptable_rms
@@ -106,13 +118,36 @@ class Requirements:
             raise DesignError(f"requirements: effectiveness must be a range [lo, hi] with 0 <= lo <= 1 <= hi, "
                               f"got {self.effectiveness!r}")
         object.__setattr__(self, "effectiveness", (lo, hi))
+        if self.decay_rate is not None:
+            object.__setattr__(self, "decay_rate", _positive(self.decay_rate, "decay_rate"))
+        points = (self.flight_points,) if isinstance(self.flight_points, str) else tuple(self.flight_points)
+        if not all(isinstance(p, str) and p for p in points):
+            raise DesignError(f"requirements: flight_points must be flight-point texts like 'mach=0.45,alt_ft=10000', "
+                              f"got {self.flight_points!r}")
+        object.__setattr__(self, "flight_points", points)
+        lags = self.actuator_tau_s
+        if lags is not None:
+            expect(lags, Mapping, "requirements: actuator_tau_s", DesignError, hint="a mapping like {'throttle': 0.5}")
+            if not points:
+                raise DesignError("requirements: actuator_tau_s puts lags on the plants of flight_points; name the "
+                                  "points too")
+            object.__setattr__(self, "actuator_tau_s", {str(k): _positive(v, f"lag of {k!r}") for k, v in lags.items()})
+
+    def tuning_options(self) -> dict[str, Any]:
+        """The flight tunings' options that state these requirements (``output_scale``, ``turbulence``,
+        ``limit_sigmas``, ``decay_rate``, ``tuning_points``, ``tuning_actuator_tau_s``), the unset ones left out."""
+        given = {"output_scale": self.acceptable_rms or None, "turbulence": self.turbulence,
+                 "limit_sigmas": self.limit_sigmas, "decay_rate": self.decay_rate,
+                 "tuning_points": self.flight_points or None, "tuning_actuator_tau_s": self.actuator_tau_s or None}
+        return {k: v for k, v in given.items() if v is not None}
 
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> Requirements:
         """The requirements a design's keyword options state: ``output_scale`` (acceptable RMS),
-        ``turbulence`` and ``limit_sigmas`` (None or absent: the default)."""
+        ``turbulence``, ``limit_sigmas`` and ``decay_rate`` (None or absent: the default). The plant set of
+        ``tuning_plants`` is not stated by name here (it is already linearised)."""
         given = {"acceptable_rms": options.get("output_scale"), "turbulence": options.get("turbulence"),
-                 "limit_sigmas": options.get("limit_sigmas")}
+                 "limit_sigmas": options.get("limit_sigmas"), "decay_rate": options.get("decay_rate")}
         return cls(**{k: v for k, v in given.items() if v is not None})
 
     def acceptable(self, triple: DesignTriple) -> dict[str, float]:
@@ -128,7 +163,8 @@ class Requirements:
         return {"acceptable_rms": dict(self.acceptable_rms or {}), "turbulence": self.turbulence,
                 "limit_turbulence": list(self.limit_turbulence), "limit_sigmas": self.limit_sigmas,
                 "gain_margin_db": self.gain_margin_db, "phase_margin_deg": self.phase_margin_deg,
-                "effectiveness": list(self.effectiveness)}
+                "effectiveness": list(self.effectiveness), "decay_rate": self.decay_rate,
+                "flight_points": list(self.flight_points), "actuator_tau_s": dict(self.actuator_tau_s or {})}
 
 
 def _row(requirement: str, value: Any, bound: Any, unit: str, met: bool, text: str, *, hard: bool) -> dict[str, Any]:
@@ -194,6 +230,9 @@ def requirement_table(plant: DesignTriple, loop: SampledLoop, sampled: Mapping[s
     rows = [_row(f"sampled loop decay at {sampled['hz']:g} Hz", rate, float(sampled["min_decay"]), "1/s",
                  bool(sampled["ok"]), f"sampled loop decays at {rate:.4g} 1/s < {sampled['min_decay']:g} 1/s",
                  hard=True)]
+    if req.decay_rate is not None:
+        rows.append(_row("slowest decay (stated)", rate, req.decay_rate, "1/s", rate >= req.decay_rate * (1 - 1e-6),
+                         f"the slowest mode decays at {rate:.4g} 1/s < the stated {req.decay_rate:g} 1/s", hard=False))
     rows += [{**r, "hard": True} for r in margin_rows(robustness, gain_db=req.gain_margin_db,
                                                       phase_deg=req.phase_margin_deg,
                                                       effectiveness=req.effectiveness)]

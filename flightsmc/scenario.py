@@ -102,9 +102,13 @@ class ScenarioSpec:
 
     def options(self, method: str | None = None) -> dict[str, Any]:
         """The design options ``method`` (None: the scenario's own) takes from this scenario: its own method all
-        of ``design_options``, another those it takes (:func:`options_for`); and ``method_options[method]``."""
+        of ``design_options`` and of its :attr:`requirements` (:meth:`Requirements.tuning_options
+        <flightsmc.requirements.Requirements.tuning_options>`), another those it takes (:func:`options_for`); and
+        ``method_options[method]``."""
         name = self.method if method is None else method
-        base = dict(self.design_options) if name == self.method else options_for(name, self.design_options)
+        stated = self.requirements.tuning_options() if self.requirements is not None else {}
+        options = stated | dict(self.design_options)
+        base = options if name == self.method else options_for(name, options)
         return base | dict(self.method_options.get(name, {}))
 
 

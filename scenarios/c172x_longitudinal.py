@@ -36,6 +36,7 @@ better but its designs have diverged here: see the issue notes.
 import sys
 
 from flightsmc.flight.closed_loop import Command, Turbulence
+from flightsmc.requirements import Requirements
 from flightsmc.scenario import ScenarioSpec, scenario_main
 
 SPEC = ScenarioSpec(
@@ -48,10 +49,10 @@ SPEC = ScenarioSpec(
               Command("V", "step", 5.0, start_s=15.0)),
     tracked=("theta", "V"),
     turbulence=Turbulence(kind="dryden", severity=3, windspeed_20ft_fps=15.0),
-    design_options={"region": "re_max=-0.6,abs_max=6",
-                    "tuning_points": ("vc_kts=80,alt_ft=3000", "vc_kts=120,alt_ft=3000"),
-                    "tuning_actuator_tau_s": {"throttle": 1.4}, "tuning_restarts": 1,
-                    "output_scale": {"V": 4.5}, "limit_sigmas": 4.0},
+    requirements=Requirements(acceptable_rms={"V": 4.5}, limit_sigmas=4.0,
+                              flight_points=("vc_kts=80,alt_ft=3000", "vc_kts=120,alt_ft=3000"),
+                              actuator_tau_s={"throttle": 1.4}),
+    design_options={"region": "re_max=-0.6,abs_max=6", "tuning_restarts": 1},
     duration_s=60.0,
     controller_hz=60.0,
 )

@@ -24,6 +24,7 @@ point. ``--method lqg`` flies the LQG baseline on the same flights, held to the 
 import sys
 
 from flightsmc.flight.closed_loop import Command, Turbulence
+from flightsmc.requirements import Requirements
 from flightsmc.scenario import ScenarioSpec, scenario_main
 
 SPEC = ScenarioSpec(
@@ -37,10 +38,10 @@ SPEC = ScenarioSpec(
     tracked=("theta", "V"),
     turbulence=Turbulence(kind="dryden", severity=3, windspeed_20ft_fps=15.0),
     method="observer",
-    design_options={"integral": "theta,V", "output_scale": {"theta": 0.005, "V": 1.2},
-                    "tuning_points": ("mach=0.45,alt_ft=10000", "mach=0.50,alt_ft=15000"),
-                    "tuning_actuator_tau_s": {"elevator": 0.05, "throttle": 0.5}, "tuning_restarts": 3,
-                    "decay_rate": 0.045, "limit_sigmas": 2.5},
+    requirements=Requirements(acceptable_rms={"theta": 0.005, "V": 1.2}, limit_sigmas=2.5, decay_rate=0.045,
+                              flight_points=("mach=0.45,alt_ft=10000", "mach=0.50,alt_ft=15000"),
+                              actuator_tau_s={"elevator": 0.05, "throttle": 0.5}),
+    design_options={"integral": "theta,V", "tuning_restarts": 3},
     method_options={"observer": {"delta": 30.0, "K_gamma": 0.3}},
     duration_s=60.0,
     controller_hz=60.0,

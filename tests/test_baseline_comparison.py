@@ -67,7 +67,7 @@ def test_integral_action_removes_the_cg_shift_error(pair):
     # 100-110 s) still falling or settled far inside the bound (no limit cycle; the error itself may cross zero on
     # the way). The LQG, without integral action, keeps a theta offset.
     tps, smc, lqg = pair
-    assert smc.info["sampled"]["decay_rate"] >= SPEC.design_options["decay_rate"] * (1 - 1e-6)
+    assert smc.info["sampled"]["decay_rate"] >= SPEC.options()["decay_rate"] * (1 - 1e-6)
     for point in SPEC.flight_points:
         run = _fly(smc, tps[point], seed=None, duration=120.0, cg_shift_in=3.0)
         sse = run.metrics["steady_state_error"]

@@ -47,7 +47,7 @@ def test_a_scenarios_acceptable_rms_never_becomes_model_followings_shaping_scale
     from flightsmc.catalogue import load_scenario
     from flightsmc.scenario import options_for
 
-    opts = dict(load_scenario("f16_longitudinal").SPEC.design_options) | {"region": "re_max=-1", "controller_hz": 60.0}
+    opts = dict(load_scenario("f16_longitudinal").SPEC.options()) | {"region": "re_max=-1", "controller_hz": 60.0}
     mf = options_for("model_following", opts)
     assert "output_scale" not in mf and mf["region"] == "re_max=-1" and mf["controller_hz"] == 60.0
     for method in ("static", "compensator", "observer"):
@@ -89,7 +89,7 @@ def test_shipped_baseline_campaign_compares_the_main_job_with_the_lqg():
     assert smc.method == spec.method == "observer" and dict(smc.options) == spec.options()
     # The baseline keeps its own Bryson weights and integrals: none of the SMC's tuning reaches it.
     assert lqg.method == "lqg" and dict(lqg.options) == {} == options_for("lqg", spec.design_options)
-    assert set(spec.design_options) >= {"integral", "output_scale"}
+    assert set(spec.options()) >= {"integral", "output_scale"}
     # The existing draws of f16_campaign.toml, plus effectiveness.
     base = cp.load_campaign(ROOT / "scenarios" / "f16_campaign.toml").uncertainty.to_json()
     here = c.uncertainty.to_json()

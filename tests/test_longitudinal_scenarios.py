@@ -57,7 +57,7 @@ def test_c172x_longitudinal_flies_inside_the_limits_up_to_its_top_speed(tmp_path
     than 10 % there and limit-cycles on the elevator's rate limit at 100 and 120 KCAS."""
     spec, smc, lqg = _pair("c172x_longitudinal", tmp_path)
     assert [r["flight_point"] for r in smc][-1] == "vc_kts=120,alt_ft=3000"
-    assert spec.design_options["limit_sigmas"] == 4.0
+    assert spec.options()["limit_sigmas"] == 4.0
     for row in smc:
         assert_stable_inside_limits(row)
     ratios = _mean_ratios(spec, smc, lqg)

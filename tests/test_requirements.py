@@ -105,6 +105,10 @@ def test_design_command_prints_the_requirement_table(tmp_path, capsys):
     ({"acceptable_rms": {"theta": -1.0}}, "acceptable RMS of 'theta' must be a finite number > 0"),
     ({"limit_sigmas": 0.5}, "limit_sigmas must be a finite number >= 1"),
     ({"phase_margin_deg": math.nan}, "phase_margin_deg must be a finite number > 0"),
+    ({"decay_rate": 0.0}, "decay_rate must be a finite number > 0"),
+    ({"flight_points": ("mach=0.45,alt_ft=10000", 3)}, "flight_points must be flight-point texts"),
+    ({"actuator_tau_s": {"throttle": 0.5}}, "actuator_tau_s puts lags on the plants of flight_points"),
+    ({"flight_points": ("mach=0.5,alt_ft=15000",), "actuator_tau_s": {"throttle": -1}}, "lag of 'throttle' must be"),
 ])
 def test_nonsense_requirements_are_refused(given, message):
     with pytest.raises(DesignError, match=message):
@@ -114,3 +118,18 @@ def test_nonsense_requirements_are_refused(given, message):
 def test_an_acceptable_rms_of_an_output_the_triple_lacks_is_refused():
     with pytest.raises(DesignError, match=r"acceptable RMS of \['alpha'\], which are not outputs"):
         design(f16_longitudinal_att(), "lqg", requirements=Requirements(acceptable_rms={"alpha": 0.01}))
+
+
+def test_a_scenario_declares_requirements_and_holds_every_method_to_them():
+    """The main job states its requirements once: its own method is tuned for them (they reach its options), the
+    baselines do not take its acceptable RMS as their Bryson scales but are held to it (:meth:`held_to`)."""
+    from flightsmc.catalogue import load_scenario
+
+    spec = load_scenario("f16_longitudinal").SPEC
+    req = spec.requirements
+    assert spec.held_to() is req and req.acceptable_rms == {"theta": 0.005, "V": 1.2}
+    own = spec.options()
+    assert own["output_scale"] == req.acceptable_rms and own["decay_rate"] == req.decay_rate
+    assert own["tuning_points"] == req.flight_points and own["tuning_actuator_tau_s"] == req.actuator_tau_s
+    assert "output_scale" not in spec.options("lqi")
+    assert not {"output_scale", "decay_rate", "limit_sigmas", "tuning_points"} & set(spec.design_options)
