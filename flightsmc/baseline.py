@@ -113,6 +113,13 @@ class LQGOptions:
         σ_w per input (default ū).
     measurement_noise : mapping of output name to float, optional
         σ_v per output (default 0.3 ȳ, :data:`MEASUREMENT_NOISE_FRACTION`).
+    flight_tuning : bool
+        Choose ȳ and ū by the sliding-mode designs' flight tuning (:mod:`flightsmc.baseline_tuning`): the same
+        cost against the same requirements, the same search. Off by default: the baseline is then Bryson's rule
+        with the scales above.
+    turbulence, limit_sigmas, decay_rate, effectiveness, tuning_plants, tuning_evals, tuning_restarts, sensor_noise
+        The flight tuning's requirements and budget, as :class:`~flightsmc.flight_tuning.FlightTuningOptions`
+        (``output_scale`` is then each output's acceptable RMS and Bryson's first ȳ).
     """
 
     controller_hz: float = DEFAULT_CONTROLLER_HZ
@@ -121,13 +128,29 @@ class LQGOptions:
     state_weight: float = STATE_WEIGHT
     process_noise: Mapping[str, float] | None = None
     measurement_noise: Mapping[str, float] | None = None
+    flight_tuning: bool = False
+    turbulence: str = "light"
+    limit_sigmas: float = 3.0
+    decay_rate: float | None = None
+    effectiveness: tuple[float, ...] = (1.0, 0.6)
+    tuning_plants: tuple[DesignTriple, ...] = field(default=(), compare=False)
+    tuning_evals: int = 400
+    tuning_restarts: int = 0
+    sensor_noise: Mapping[str, float] | None = None
 
     def __post_init__(self) -> None:
+        from .flight_tuning import TURBULENCE_LEVELS, check_tuning_extras
+
         if not (isinstance(self.controller_hz, (int, float)) and math.isfinite(self.controller_hz)
                 and self.controller_hz > 0):
             raise DesignError(f"controller_hz must be a finite number > 0 Hz, got {self.controller_hz!r}")
         if not (math.isfinite(self.state_weight) and self.state_weight >= 0):
             raise DesignError(f"state_weight must be a finite number >= 0, got {self.state_weight!r}")
+        if self.turbulence not in TURBULENCE_LEVELS:
+            raise DesignError(f"turbulence must be one of {sorted(TURBULENCE_LEVELS)}, got {self.turbulence!r}")
+        if isinstance(self.tuning_evals, bool) or not (isinstance(self.tuning_evals, int) and self.tuning_evals >= 0):
+            raise DesignError(f"tuning_evals must be an integer >= 0, got {self.tuning_evals!r}")
+        check_tuning_extras(self)
 
 
 @dataclass(frozen=True)
@@ -255,6 +278,47 @@ def _estimator(triple: DesignTriple, opts: LQGOptions, T: float) -> dict[str, An
     return {"Phi": Phi, "Gamma": Gamma, "L": L, "L_c": L_c, "weights": weights | noise}
 
 
+def lqi_gains(triple: DesignTriple, opts: LQGOptions, outs: Sequence[str]) -> dict[str, Any]:
+    """The gains of the baseline with Bryson weights from ``opts`` and integrators on ``outs`` (none: LQG).
+
+    Returns ``K`` (m, n), ``K_i`` (m, k), ``L``, ``L_c``, ``Phi``, ``Gamma`` and ``weights`` (with ``Q_a``
+    and the integral scales when ``outs`` is not empty).
+
+    Raises
+    ------
+    DesignError
+        On bad scales, or (A, B) not stabilisable / (A, C) not detectable.
+    """
+    T = 1.0 / opts.controller_hz
+    est = _estimator(triple, opts, T)
+    Phi, Gamma = est["Phi"], est["Gamma"]
+    if not outs:
+        K = _dlqr(Phi, Gamma, est["weights"]["Q"], est["weights"]["R"], "lqg")
+        return {"K": K, "K_i": np.zeros((triple.m, 0)), "L": est["L"], "L_c": est["L_c"], "Phi": Phi, "Gamma": Gamma,
+                "weights": est["weights"]}
+    n = triple.n
+    idx = triple.index("outputs", list(outs))
+    Phi_a, Gamma_a = augmented_discrete_plant(Phi, Gamma, triple.C[idx], T)
+    zs = output_scales(triple, opts.output_scale)[idx] * opts.integral_time_s
+    Q_a = sla.block_diag(est["weights"]["Q"], np.diag(1.0 / zs**2))
+    K_a = _dlqr(Phi_a, Gamma_a, Q_a, est["weights"]["R"], "lqi")
+    return {"K": K_a[:, :n], "K_i": K_a[:, n:], "L": est["L"], "L_c": est["L_c"], "Phi": Phi, "Gamma": Gamma,
+            "Phi_a": Phi_a, "Gamma_a": Gamma_a,
+            "weights": est["weights"] | {"Q_a": Q_a, "integral_scale": dict(zip(outs, zs.tolist(), strict=True)),
+                                         "integral_time_s": opts.integral_time_s}}
+
+
+def _tuned(triple: DesignTriple, opts: LQGOptions, outs: Sequence[str]) -> tuple[LQGOptions, dict[str, Any] | None]:
+    """``opts`` with the flight-tuned scales when asked and the triple has a flight condition, and the report."""
+    from .flight_tuning import has_flight_condition
+
+    if not (opts.flight_tuning and opts.tuning_evals and has_flight_condition(triple)):
+        return opts, None
+    from .baseline_tuning import tune_baseline
+
+    return tune_baseline(triple, opts, tuple(outs))
+
+
 def design_lqg(triple: DesignTriple, options: LQGOptions | None = None) -> SMCDesign:
     """The LQG baseline: discrete LQR (Bryson weights) + current-estimator Kalman filter at ``controller_hz``.
 
@@ -265,26 +329,25 @@ def design_lqg(triple: DesignTriple, options: LQGOptions | None = None) -> SMCDe
         ``L_c`` (n, p) the current-estimator gain, ``Phi``, ``Gamma`` (the ZOH plant); ``gains``
         ``controller_hz``; ``info`` with the closed-loop poles (z-plane and ln z / T), the regulator
         and estimator poles, ``sampled`` = {hz, spectral_radius, margin = 1 - spectral_radius}
-        and the weights.
+        and the weights (and ``flight_tuning`` when tuned).
 
     Raises
     ------
     DesignError
         On bad options, or (A, B) not stabilisable / (A, C) not detectable.
     """
-    opts = options or LQGOptions()
+    opts, tuning = _tuned(triple, options or LQGOptions(), ())
     T = 1.0 / opts.controller_hz
-    est = _estimator(triple, opts, T)
-    Phi, Gamma = est["Phi"], est["Gamma"]
-    K = _dlqr(Phi, Gamma, est["weights"]["Q"], est["weights"]["R"], "lqg")
-    info = {"reason": f"baseline: discrete LQR (Bryson weights) + Kalman filter fed the applied input, "
-                      f"{opts.controller_hz:g} Hz",
-            **_poles_info(sampled_closed_loop(Phi, Gamma, triple.C, K, est["L_c"]), T),
+    g = lqi_gains(triple, opts, ())
+    Phi, Gamma, K = g["Phi"], g["Gamma"], g["K"]
+    info = {"reason": f"baseline: discrete LQR (Bryson weights{', flight-tuned' if tuning else ''}) + Kalman filter "
+                      f"fed the applied input, {opts.controller_hz:g} Hz",
+            **_poles_info(sampled_closed_loop(Phi, Gamma, triple.C, K, g["L_c"]), T),
             "regulator_poles_z": complex_pairs(np.sort_complex(np.linalg.eigvals(Phi - Gamma @ K))),
-            "estimator_poles_z": complex_pairs(np.sort_complex(np.linalg.eigvals(Phi - est["L"] @ triple.C))),
-            "weights": est["weights"]}
+            "estimator_poles_z": complex_pairs(np.sort_complex(np.linalg.eigvals(Phi - g["L"] @ triple.C))),
+            "weights": g["weights"]} | ({"flight_tuning": tuning} if tuning else {})
     return SMCDesign(method="lqg", triple=triple, analysis=analyze(triple).to_dict(),
-                     matrices={"K": K, "L": est["L"], "L_c": est["L_c"], "Phi": Phi, "Gamma": Gamma},
+                     matrices={"K": K, "L": g["L"], "L_c": g["L_c"], "Phi": Phi, "Gamma": Gamma},
                      gains={"controller_hz": float(opts.controller_hz)},
                      sliding_poles=np.zeros(0, dtype=complex), robustness={}, info=info)
 
@@ -316,37 +379,32 @@ def design_lqi(triple: DesignTriple, options: LQIOptions | None = None) -> SMCDe
     opts = options or LQIOptions()
     named = parse_outputs(opts.integral)
     outs = check_integral_outputs(triple, named) if named else default_integral_outputs(triple)
+    opts, tuning = _tuned(triple, opts, outs)
     T = 1.0 / opts.controller_hz
-    est = _estimator(triple, opts, T)
-    Phi, Gamma = est["Phi"], est["Gamma"]
+    g = lqi_gains(triple, opts, outs)
+    Phi, Gamma, K, K_i = g["Phi"], g["Gamma"], g["K"], g["K_i"]
     n, k = triple.n, len(outs)
-    idx = triple.index("outputs", list(outs))
-    C_z = triple.C[idx]
-    Phi_a, Gamma_a = augmented_discrete_plant(Phi, Gamma, C_z, T)
-    ys = output_scales(triple, opts.output_scale)[idx]
-    zs = ys * opts.integral_time_s
-    Q_a = sla.block_diag(est["weights"]["Q"], np.diag(1.0 / zs**2))
-    K_a = _dlqr(Phi_a, Gamma_a, Q_a, est["weights"]["R"], "lqi")
-    K, K_i = K_a[:, :n], K_a[:, n:]
+    C_z = triple.C[triple.index("outputs", list(outs))]
     # Closed loop in (x, z, x̄): the plant part as LQG, the integrators from the measured y.
-    L_c, C = est["L_c"], triple.C
+    L_c, C = g["L_c"], triple.C
     H = np.hstack([L_c @ C, np.zeros((n, k)), np.eye(n) - L_c @ C])  # x̂ = H [x; z; x̄]
     Z = np.hstack([np.zeros((k, n)), np.eye(k), np.zeros((k, n))])
     U = -(K @ H + K_i @ Z)  # u = U [x; z; x̄]
     Phi_cl = np.vstack([np.hstack([Phi, np.zeros((n, k + n))]) + Gamma @ U,
                         np.hstack([T * C_z, np.eye(k), np.zeros((k, n))]),
                         Phi @ H + Gamma @ U])
-    info = {"reason": f"baseline: discrete LQR with integrators on {', '.join(outs)} (Bryson weights) + Kalman "
-                      f"filter fed the applied input, {opts.controller_hz:g} Hz",
+    K_a = np.hstack([K, K_i])
+    info = {"reason": f"baseline: discrete LQR with integrators on {', '.join(outs)} (Bryson weights"
+                      f"{', flight-tuned' if tuning else ''}) + Kalman filter fed the applied input, "
+                      f"{opts.controller_hz:g} Hz",
             "integral": list(outs),
             **_poles_info(Phi_cl, T),
-            "regulator_poles_z": complex_pairs(np.sort_complex(np.linalg.eigvals(Phi_a - Gamma_a @ K_a))),
-            "estimator_poles_z": complex_pairs(np.sort_complex(np.linalg.eigvals(Phi - est["L"] @ C))),
-            "weights": est["weights"] | {"Q_a": Q_a, "integral_scale": dict(zip(outs, zs.tolist(), strict=True)),
-                                         "integral_time_s": opts.integral_time_s}}
+            "regulator_poles_z": complex_pairs(np.sort_complex(np.linalg.eigvals(g["Phi_a"] - g["Gamma_a"] @ K_a))),
+            "estimator_poles_z": complex_pairs(np.sort_complex(np.linalg.eigvals(Phi - g["L"] @ C))),
+            "weights": g["weights"]} | ({"flight_tuning": tuning} if tuning else {})
     aug = augment(triple, outs)
     return SMCDesign(method="lqi", triple=aug, analysis=analyze(aug).to_dict(),
-                     matrices={"K": K, "K_i": K_i, "L": est["L"], "L_c": L_c, "Phi": Phi, "Gamma": Gamma},
+                     matrices={"K": K, "K_i": K_i, "L": g["L"], "L_c": L_c, "Phi": Phi, "Gamma": Gamma},
                      gains={"controller_hz": float(opts.controller_hz), "tracking_time_s": float(opts.tracking_time_s)},
                      sliding_poles=np.zeros(0, dtype=complex), robustness={}, info=info)
 

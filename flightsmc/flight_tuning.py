@@ -579,7 +579,7 @@ def check_tuning_extras(opts: Any) -> None:
     if rate is not None and not (isinstance(rate, (int, float)) and math.isfinite(rate) and rate > 0):
         raise DesignError(f"decay_rate must be > 0 1/s or None, got {rate!r}")
     check_limit_sigmas(opts.limit_sigmas)
-    k = opts.boundary_sigmas
+    k = getattr(opts, "boundary_sigmas", 3.0)  # the baselines have no boundary layer
     if isinstance(k, bool) or not (isinstance(k, (int, float)) and math.isfinite(k) and k > 0):
         raise DesignError(f"boundary_sigmas must be a finite number > 0 (δ is that many predicted RMS of the "
                           f"switching function), got {k!r}")
@@ -628,7 +628,7 @@ def tuning_problems(triple: DesignTriple, opts: Any, *,
         If a plant's inputs or outputs are not the triple's, or it has no flight condition.
     """
     objective = FlightObjective(turbulence=opts.turbulence, output_scale=opts.output_scale,
-                                complementary=opts.complementary,
+                                complementary=getattr(opts, "complementary", None),
                                 decay_rate=tuning_decay_rate(triple, opts.decay_rate),
                                 sensor_noise=default_sensor_noise(triple) if noise_default and opts.sensor_noise is None
                                 else opts.sensor_noise, effectiveness=opts.effectiveness,

@@ -126,7 +126,8 @@ METHODS: dict[str, Method] = {
                "never (ask for it by name)", nested="static", states_requirements=False,
                integral="model_following integrates the errors already (W1 = diag(g (s + a)/s), §7.3.2); "
                         "--integral applies to static, compensator and observer"),
-        Method("lqg", "baseline: discrete LQR (Bryson weights) + Kalman filter fed the applied input (python-control)",
+        Method("lqg", "baseline: discrete LQR (Bryson weights, flight-tuned on request) + Kalman filter fed the "
+               "applied input (python-control)",
                baseline.LQGOptions, baseline.design_lqg, baseline.lqg_law,
                "lqg designs are not exported in this version; fly them with --controller python",
                "never (the baseline every sliding-mode design is compared with)",
@@ -170,10 +171,6 @@ MAX_DESIGN_STATES = 60
 _REQUIREMENT_OPTIONS = ("output_scale", "turbulence", "limit_sigmas", "decay_rate")
 
 
-def _tuned(entry: Method) -> bool:
-    return "limit_sigmas" in entry.option_names()
-
-
 def design(triple: DesignTriple, method_name: str = "auto", *, region: str | PoleRegion | None = None,
            compensator_order: int | None = None, integral: str | Sequence[str] | None = None,
            requirements: Requirements | None = None, **options: Any) -> SMCDesign:
@@ -187,11 +184,12 @@ def design(triple: DesignTriple, method_name: str = "auto", *, region: str | Pol
     keyword options go to the method's options dataclass (``None`` values are left at their defaults).
 
     ``requirements`` (:class:`~flightsmc.requirements.Requirements`) is what the design is held to and reported
-    against (``info["requirements"]``); a flight-tuned method (static, compensator, observer) is also tuned for
-    its acceptable RMS, turbulence, kσ and decay rate where no option names them (the plant set of its flight
-    points is linearised by :func:`flightsmc.scenario.design_for`). Default: the requirements the options
-    state (``output_scale``, ``turbulence``, ``limit_sigmas``; for the baselines ``output_scale`` is also their
-    Bryson scale), except model following's (:attr:`Method.states_requirements`), else the defaults.
+    against (``info["requirements"]``); a flight-tuned design (static, compensator, observer; a baseline with
+    ``flight_tuning=True``) is also tuned for its acceptable RMS, turbulence, kσ and decay rate where no option
+    names them (the plant set of its flight points is linearised by :func:`flightsmc.scenario.design_for`).
+    Default: the requirements the options state (``output_scale``, ``turbulence``, ``limit_sigmas``,
+    ``decay_rate``; for the baselines ``output_scale`` is also their Bryson scale), except model following's
+    (:attr:`Method.states_requirements`), else the defaults.
 
     Raises
     ------
@@ -226,10 +224,13 @@ def design(triple: DesignTriple, method_name: str = "auto", *, region: str | Pol
         raise DesignError(f"--integral with method {name!r}: {entry.integral}")
     if requirements is not None:
         expect(requirements, Requirements, "requirements", DesignError, hint="a flightsmc.requirements.Requirements")
-        if _tuned(entry):
-            stated = requirements.tuning_options()
-            given = {k: stated[k] for k in _REQUIREMENT_OPTIONS if k in stated} | given
     opts = entry.make_options(given)  # the options' own checks first: their messages name the option
+    if requirements is not None and entry.states_requirements and getattr(opts, "flight_tuning", False):
+        stated = requirements.tuning_options()
+        fill = {k: stated[k] for k in _REQUIREMENT_OPTIONS if k in stated and k not in given}
+        if fill:  # a flight-tuned design is tuned for the requirements it is held to
+            given = given | fill
+            opts = entry.make_options(given)
     req = requirements or (Requirements.from_options(given) if entry.states_requirements else Requirements())
     # None options are left at their defaults, so a design from here always has a rate to fly at.
     hz = getattr(opts, "controller_hz", None) or DEFAULT_CONTROLLER_HZ

@@ -8,6 +8,7 @@ linear sampled loop, not against numbers taken from the code.
 import json
 import math
 
+import numpy as np
 import pytest
 from reference_systems import f16_longitudinal_att, thesis_triple
 
@@ -133,3 +134,43 @@ def test_a_scenario_declares_requirements_and_holds_every_method_to_them():
     assert own["tuning_points"] == req.flight_points and own["tuning_actuator_tau_s"] == req.actuator_tau_s
     assert "output_scale" not in spec.options("lqi")
     assert not {"output_scale", "decay_rate", "limit_sigmas", "tuning_points"} & set(spec.design_options)
+
+
+def test_the_tuned_baselines_loop_is_the_law_that_flies():
+    """The flight tuning scores the LQG as baseline_tuning.baseline_loop writes it; linearised over one period, the
+    runtime law of the tuned design is that loop (1e-9)."""
+    from flightsmc.baseline_tuning import baseline_loop
+    from flightsmc.sampled import linearise_law
+
+    triple = f16_longitudinal_att()
+    d = design(triple, "lqg", flight_tuning=True, tuning_evals=60)
+    T = 1.0 / d.controller_hz
+    g = {k: d.matrices[k] for k in ("K", "L_c", "Phi", "Gamma")} | {"K_i": np.zeros((triple.m, 0))}
+    loop, law = baseline_loop(g, triple.C, T), linearise_law(d.law(), T)
+    for a, b in ((loop.H_x, law.A_c), (loop.H_y, law.B_c), (loop.C_u, law.C_c), (loop.D_u, law.D_c)):
+        np.testing.assert_allclose(a, b, rtol=1e-7, atol=1e-9)
+
+
+def test_a_flight_tuned_lqi_scores_no_worse_than_brysons_on_the_same_cost():
+    """Held to the same requirements (θ 5 mrad, V 1.2 ft/s, 2.5σ), the tuned LQI's loop costs no more on the flight
+    tuning's objective than the LQI with the default Bryson scales (one of the tuning's starts), and the tuning's
+    own report says so."""
+    from flightsmc.baseline import LQIOptions, lqi_gains
+    from flightsmc.baseline_tuning import baseline_loop
+    from flightsmc.flight_tuning import tuning_problems
+    from flightsmc.integral import augment
+
+    triple = f16_longitudinal_att()
+    req = Requirements(acceptable_rms={"theta": 0.005, "V": 1.2}, limit_sigmas=2.5)
+    tuned = design(triple, "lqi", integral="theta,V", flight_tuning=True, tuning_evals=200, requirements=req)
+    ft = tuned.info["flight_tuning"]
+    assert ft["output_scale"].keys() == {"q", "V", "theta"}
+    opts = LQIOptions(integral=("theta", "V"), output_scale=req.acceptable_rms, limit_sigmas=2.5)
+    problem, _ = tuning_problems(augment(triple, ("theta", "V")), opts)
+    T = 1.0 / 60.0
+    default = baseline_loop(lqi_gains(triple, LQIOptions(integral=("theta", "V")), ("theta", "V")), triple.C, T)
+    ours = baseline_loop(lqi_gains(triple, LQIOptions(integral=("theta", "V"), output_scale=ft["output_scale"],
+                                                      input_scale=ft["input_scale"]), ("theta", "V")), triple.C, T)
+    assert problem.cost([ours]) == pytest.approx(ft["cost"], rel=1e-9)  # the cost the tuning reports
+    assert problem.cost([ours]) <= problem.cost([default]) * (1 + 1e-9)
+    assert tuned.info["requirements_stated"]["acceptable_rms"] == {"theta": 0.005, "V": 1.2}

@@ -71,7 +71,7 @@ def _cmd_design(args: argparse.Namespace) -> int:
                                complementary=parse_assignments(args.complementary, "--complementary") or None,
                                sensor_noise=parse_assignments(args.sensor_noise, "--sensor-noise") or None,
                                limit_sigmas=args.limit_sigmas,
-                               flight_tuning=False if args.no_flight_tuning else None)
+                               flight_tuning=False if args.no_flight_tuning else True if args.flight_tuning else None)
         for line in design_report(design):
             print(line)
         missed = design_unmet(design)
@@ -280,8 +280,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "more where an input has little travel left above trim)")
     p.add_argument("--complementary", metavar="OUT=RAD_S", help="read an airspeed output through a complementary "
                    "filter of this crossover, e.g. V=0.1 (gusts are not chased)")
-    p.add_argument("--no-flight-tuning", dest="no_flight_tuning", action="store_true",
-                   help="keep the region-based design (no tuning for turbulence, actuator limits and margins)")
+    tuning = p.add_mutually_exclusive_group()
+    tuning.add_argument("--no-flight-tuning", dest="no_flight_tuning", action="store_true",
+                        help="keep the region-based design (no tuning for turbulence, actuator limits and margins)")
+    tuning.add_argument("--flight-tuning", dest="flight_tuning", action="store_true",
+                        help="tune the lqg / lqi baseline's Bryson scales by the same search and requirements as the "
+                             "sliding-mode designs (they are tuned by default)")
     p.add_argument("--accept-unmet", dest="accept_unmet", action="store_true",
                    help="write a design that misses a hard requirement (MIL-F-9490D 6 dB / 45 deg disk margins, "
                         "effectiveness 0.5-1.5 per input); without it such a design is refused: exit 2, "
