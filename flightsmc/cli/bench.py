@@ -17,7 +17,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         result = bench_design(repeats=args.repeats)
         text = (f"{result['benchmark']}: median {result['median_s']:.3f} s over {result['repeats']} runs "
                 f"(min {result['min_s']:.3f}, max {result['max_s']:.3f}); K(W) of the sliding matrix "
-                f"{result['K_W']:.4g}")
+                f"{result['K_W']:.4g}\nthe main job's design: {result['main_job_design_s']:.1f} s (after "
+                f"{result['main_job_linearisations_s']:.1f} s trimming and linearising its three points); the default "
+                f"design of its triple ({result['default_method']}): {result['default_design_s']:.1f} s")
     else:
         result = bench_closed_loop(duration_s=args.duration, repeats=args.repeats, controller=args.controller,
                                    compare_numpy=args.compare_numpy)
@@ -36,7 +38,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 def register(sub: argparse._SubParsersAction) -> None:
     """Add ``bench`` to the ``flightsmc`` parser."""
     p = sub.add_parser("bench", help="benchmarks: closed-loop step rate against bare JSBSim (default), design speed")
-    p.add_argument("--design", action="store_true", help="time the static design of a 12x4x6 triple instead")
+    p.add_argument("--design", action="store_true",
+                   help="time designs instead: the static design of a 12x4x6 triple, the main job's design and the "
+                        "default design of its triple")
     p.add_argument("--controller", default="python", choices=["python", "jsbsim-xml"],
                    help="where the control law runs (closed-loop benchmark)")
     p.add_argument("--compare-numpy", action="store_true",
