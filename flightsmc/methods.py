@@ -60,6 +60,9 @@ class Method:
         ``None`` when :func:`design`'s ``integral`` (integral action, :mod:`flightsmc.integral`)
         applies to it; otherwise why not. A method whose options have an ``integral`` field takes it
         itself (``lqi``).
+    baseline : bool
+        One of the baselines every sliding-mode design is compared with (flown with the same requirements and
+        tuner where a scenario states them, :meth:`flightsmc.scenario.ScenarioSpec.options`).
     states_requirements : bool
         Whether the method's ``output_scale``, ``turbulence`` and ``limit_sigmas`` options state the requirements
         it is held to when none are given (:func:`design`); model following's ``output_scale`` is a shaping scale.
@@ -74,6 +77,7 @@ class Method:
     auto: str
     nested: str | None = None
     integral: str | None = None
+    baseline: bool = False
     states_requirements: bool = True
 
     def option_names(self) -> set[str]:
@@ -130,12 +134,12 @@ METHODS: dict[str, Method] = {
                "applied input (python-control)",
                baseline.LQGOptions, baseline.design_lqg, baseline.lqg_law,
                "lqg designs are not exported in this version; fly them with --controller python",
-               "never (the baseline every sliding-mode design is compared with)",
+               "never (the baseline every sliding-mode design is compared with)", baseline=True,
                integral="the LQG baseline with integral action is --method lqi (--integral names its integrals)"),
         Method("lqi", "baseline: lqg with integrators on chosen outputs, back-calculation anti-windup",
                baseline.LQIOptions, baseline.design_lqi, baseline.lqi_law,
                "lqi designs are not exported in this version; fly them with --controller python",
-               "never (the baseline every sliding-mode design is compared with)"),
+               "never (the baseline every sliding-mode design is compared with)", baseline=True),
     )
 }
 for _m in METHODS.values():

@@ -104,11 +104,21 @@ class ScenarioSpec:
         """The design options ``method`` (None: the scenario's own) takes from this scenario: its own method all
         of ``design_options`` and of its :attr:`requirements` (:meth:`Requirements.tuning_options
         <flightsmc.requirements.Requirements.tuning_options>`), another those it takes (:func:`options_for`); and
-        ``method_options[method]``."""
+        ``method_options[method]``. A baseline (lqg, lqi) of a scenario that states requirements is flight-tuned
+        for them (:mod:`flightsmc.baseline_tuning`) with the scenario's plant set and the same budget as its own
+        method's tuning."""
+        from .methods import method as method_entry
+
         name = self.method if method is None else method
         stated = self.requirements.tuning_options() if self.requirements is not None else {}
         options = stated | dict(self.design_options)
         base = options if name == self.method else options_for(name, options)
+        if name != self.method and name != "auto" and method_entry(name).baseline and stated:
+            # Like with like: the baseline is tuned for the same requirements, plant set and budget.
+            own = method_entry(self.method).make_options({}) if self.method != "auto" else None
+            base |= stated | {"flight_tuning": True,
+                              "tuning_evals": int(getattr(own, "tuning_evals", 1500)),
+                              "tuning_restarts": int(self.design_options.get("tuning_restarts", 0))}
         return base | dict(self.method_options.get(name, {}))
 
 

@@ -87,8 +87,11 @@ def test_shipped_baseline_campaign_compares_the_main_job_with_the_lqg():
     assert smc.design_point == lqg.design_point == "mach=0.3,alt_ft=5000"
     # The SMC is the main job's design: its method and its flight tuning (integral action, output scales).
     assert smc.method == spec.method == "observer" and dict(smc.options) == spec.options()
-    # The baseline keeps its own Bryson weights and integrals: none of the SMC's tuning reaches it.
-    assert lqg.method == "lqg" and dict(lqg.options) == {} == options_for("lqg", spec.design_options)
+    # Like with like: the baseline is tuned for the scenario's requirements, plant set and budget (its Bryson scales
+    # by the same search); none of the SMC's own options (the observer's delta and K_gamma, the integrals) reach it.
+    assert lqg.method == "lqg" and dict(lqg.options) == spec.options("lqg")
+    assert lqg.options["flight_tuning"] is True and lqg.options["tuning_points"] == spec.requirements.flight_points
+    assert not {"delta", "K_gamma", "integral"} & set(lqg.options) and options_for("lqg", spec.design_options) == {}
     assert set(spec.options()) >= {"integral", "output_scale"}
     # The existing draws of f16_campaign.toml, plus effectiveness.
     base = cp.load_campaign(ROOT / "scenarios" / "f16_campaign.toml").uncertainty.to_json()

@@ -122,8 +122,8 @@ def test_an_acceptable_rms_of_an_output_the_triple_lacks_is_refused():
 
 
 def test_a_scenario_declares_requirements_and_holds_every_method_to_them():
-    """The main job states its requirements once: its own method is tuned for them (they reach its options), the
-    baselines do not take its acceptable RMS as their Bryson scales but are held to it (:meth:`held_to`)."""
+    """The main job states its requirements once: its own method is tuned for them (they reach its options), and so
+    is a baseline flown in its place (flight-tuned, with the same plant set and budget), both held to them."""
     from flightsmc.catalogue import load_scenario
 
     spec = load_scenario("f16_longitudinal").SPEC
@@ -132,7 +132,10 @@ def test_a_scenario_declares_requirements_and_holds_every_method_to_them():
     own = spec.options()
     assert own["output_scale"] == req.acceptable_rms and own["decay_rate"] == req.decay_rate
     assert own["tuning_points"] == req.flight_points and own["tuning_actuator_tau_s"] == req.actuator_tau_s
-    assert "output_scale" not in spec.options("lqi")
+    lqi = spec.options("lqi")
+    assert lqi["flight_tuning"] is True and lqi["output_scale"] == req.acceptable_rms
+    assert lqi["tuning_points"] == req.flight_points and lqi["tuning_evals"] == 1500 and lqi["tuning_restarts"] == 3
+    assert not {"delta", "K_gamma", "integral"} & set(lqi)
     assert not {"output_scale", "decay_rate", "limit_sigmas", "tuning_points"} & set(spec.design_options)
 
 

@@ -13,7 +13,7 @@ import json
 import math
 import tomllib
 import zlib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -275,13 +275,12 @@ def _method(reader: _Table, where: str, name: str) -> str:
 
 
 def _controller(ct: _Table, cname: str, path: Path, method: str, options: Mapping[str, Any],
-                default_point: str | None) -> ControllerSpec:
+                default_point: str | None, inherited: Callable[[str], dict[str, Any]]) -> ControllerSpec:
     """``[controllers.<cname>]``: where it is designed (a point, a file or a schedule; ``[design].point`` when
-    none is given), its method (``[design].method`` by default) and its options. Options inherited from
-    ``[design]`` by a controller of another method are those that method takes
-    (:func:`~flightsmc.scenario.options_for`: the lqg/lqi baselines keep their own Bryson weights)."""
-    from ..scenario import options_for
-
+    none is given), its method (``[design].method`` by default) and its options. A controller of another method
+    inherits ``inherited(method)``: those of ``[design]`` it takes (:func:`~flightsmc.scenario.options_for`), or
+    the scenario's for it (:meth:`~flightsmc.scenario.ScenarioSpec.options`: a baseline tuned for the scenario's
+    requirements)."""
     r = ct.sub(cname)
     r.check(["design_point", "design_file", "schedule", "variable", "mode", "method", "options"])
     given = [k for k in ("design_point", "design_file", "schedule") if k in r.data]
@@ -304,7 +303,7 @@ def _controller(ct: _Table, cname: str, path: Path, method: str, options: Mappin
     if "options" in r.data:
         own_options = dict(r.get("options", dict))
     else:
-        own_options = dict(options) if own == method else options_for(own, options)
+        own_options = dict(options) if own == method else inherited(own)
     point = r.get("design_point", str, None if given else default_point)
     return ControllerSpec(
         name=cname, design_point=_point(r, "design_point", point) if point is not None else None,
@@ -436,7 +435,14 @@ def load_campaign(path: str | Path) -> Campaign:
     if default_point is not None:
         default_point = _point(d, "point", default_point)
     ct = top.sub("controllers")
-    controllers = [_controller(ct, cname, path, method, options, default_point) for cname in ct.data]
+    from ..scenario import options_for
+
+    # A controller of another method inherits what it takes: from the scenario (a baseline tuned for its
+    # requirements, ScenarioSpec.options) unless [design] names the options itself.
+    def inherited(other: str) -> dict[str, Any]:
+        return spec.options(other) if spec is not None and "options" not in d.data else options_for(other, options)
+
+    controllers = [_controller(ct, cname, path, method, options, default_point, inherited) for cname in ct.data]
     if not controllers:
         if default_point is None:
             d.fail("no [controllers] and no design.point: say where to design")
