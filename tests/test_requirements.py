@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from reference_systems import f16_longitudinal_att, thesis_triple
 
+from flightsmc.catalogue import scenario_names
 from flightsmc.cli import main
 from flightsmc.errors import DesignError
 from flightsmc.gusts import gust_model_for
@@ -177,3 +178,35 @@ def test_a_flight_tuned_lqi_scores_no_worse_than_brysons_on_the_same_cost():
     assert problem.cost([ours]) == pytest.approx(ft["cost"], rel=1e-9)  # the cost the tuning reports
     assert problem.cost([ours]) <= problem.cost([default]) * (1 + 1e-9)
     assert tuned.info["requirements_stated"]["acceptable_rms"] == {"theta": 0.005, "V": 1.2}
+
+
+def test_a_thesis_design_misses_its_hard_requirements_only_where_the_baseline_does_too(thesis_designs):
+    """Issue rule: a design below MIL-F-9490D's margins or the effectiveness range counts only where the product's
+    baseline on the same triple and requirements misses them too. Measured here: §4.9.2 static meets them all (the
+    LQG: 5.9 dB / 36°); §5.5.1, §6.7.1 and §6.7.2 miss them, and so does the LQG on each (2.4 dB / 16°, 4.7 dB /
+    30°, 1.6 dB / 10° all inputs at once)."""
+    for eid, d in thesis_designs.items():
+        if design_unmet(d):
+            assert design_unmet(design(thesis_triple(eid), "lqg")), eid
+
+
+#: Shipped scenarios whose design is below its hard requirements, with the figures (measured on a 2-core EPYC).
+BELOW = {"b737_longitudinal": "its static design has 2.8 dB / 18 deg of throttle disk margin (2.6 dB / 17 deg all "
+                              "inputs at once) and holds throttle effectiveness only in [0, 1.39]",
+         "ah1s_model_following": "the loop-shaping design of Chapter 7, made at hover, is not verified at a rate yet: "
+                                 "it has no requirement table"}
+
+
+@pytest.mark.slow
+@pytest.mark.jsbsim
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=BELOW[n]))
+                                  if n in BELOW else n
+                                  for n in scenario_names() if n != "thesis_static_linear"])  # §4.9.2: above
+def test_every_shipped_scenario_meets_its_hard_requirements(name):
+    """Each scenario's design as its script makes it (a ``SPEC``, or the script's own ``design()``)."""
+    from flightsmc.catalogue import load_scenario
+    from flightsmc.scenario import design_scenario
+
+    module = load_scenario(name)
+    d = design_scenario(module.SPEC)[3] if hasattr(module, "SPEC") else module.design()[0]
+    assert d.info["requirements"] and all(r["met"] for r in d.info["requirements"] if r["hard"]), design_unmet(d)
