@@ -10,8 +10,8 @@ fast path, alternately in the same process. Each timed run starts after a full g
 collector off, as ``timeit`` times.
 ``flightsmc bench --design`` times the static design of a 12-state, 4-input,
 6-output triple with three stable invariant zeros (so that Kimura–Davison holds on its working
-triple), and once each the main job's design as its scenario makes it (its triple trimmed and linearised at
-the design point and its two other flight points first, timed apart) and the default design of that triple
+triple), and once each the main job's design as its scenario makes it (trimmed and linearised at the design
+point and its two other flight points, then designed) and the default design of that triple
 (``flightsmc design t.json``: the method the analysis recommends, every option at its default).
 """
 
@@ -75,27 +75,18 @@ def bench_design(*, repeats: int = 7, seed: int = 0) -> dict[str, Any]:
 
 
 def _main_job_design_times() -> dict[str, Any]:
-    """Wall times [s] of the main job's scenario design and of the default design of its triple (module notes)."""
+    """Wall times [s] of the main job's design as its scenario makes it (trims and linearisations included) and of
+    the default design of its triple (module notes)."""
     from .catalogue import load_scenario
-    from .flight.linearise import linearise
-    from .flight.trim import trim
     from .methods import design
-    from .scenario import design_for, linearisations_at
+    from .scenario import design_scenario
 
-    spec = load_scenario("f16_longitudinal").SPEC
     t0 = time.perf_counter()
-    triple = linearise(trim(spec.aircraft, spec.design_point), spec.channel)
-    options = {"controller_hz": spec.controller_hz, **spec.options()}
-    plants = options.pop("tuning_points")
-    lags = options.pop("tuning_actuator_tau_s")
-    options["tuning_plants"] = tuple(linearisations_at(triple, plants, lags=lags))
+    _, _, triple, _ = design_scenario(load_scenario("f16_longitudinal").SPEC)
     t1 = time.perf_counter()
-    design_for(triple, method=spec.method, options=options, requirements=spec.held_to())
-    t2 = time.perf_counter()
     default = design(triple)
-    t3 = time.perf_counter()
-    return {"main_job_linearisations_s": t1 - t0, "main_job_design_s": t2 - t1, "default_design_s": t3 - t2,
-            "default_method": default.method}
+    t2 = time.perf_counter()
+    return {"main_job_design_s": t1 - t0, "default_design_s": t2 - t1, "default_method": default.method}
 
 
 def bench_closed_loop(*, duration_s: float = 30.0, repeats: int = 3, controller: str = "python",

@@ -38,7 +38,8 @@ from .triple import DesignTriple
 
 __all__ = ["FlightObjective", "FlightTuningOptions", "speed_penalty",
            "TuningProblem", "TURBULENCE_LEVELS", "INFEASIBLE", "disk_margin_fast", "staged_search",
-           "has_flight_condition", "input_limits_known", "tuning_problems", "check_tuning_extras", "plant_labels",
+           "has_flight_condition", "input_limits_known", "input_headroom", "tuning_problems", "check_tuning_extras",
+           "plant_labels",
            "tuning_decay_rate", "default_sensor_noise", "DEFAULT_NOISE_FRACTION"]
 
 
@@ -192,13 +193,10 @@ class TuningProblem:
         severity, wind = TURBULENCE_LEVELS[self.objective.turbulence]
         self.gust: GustModel = gust_model_for(t, severity=severity, windspeed_20ft_fps=wind)
         op = t.operating_point
-        limits, rates = op.get("input_limits", {}), op.get("input_rate_limits", {})
-        u0 = dict(zip(t.inputs, op.get("u0", [0.0] * t.m), strict=True))
         if not input_limits_known(t):
             raise DesignError("flight tuning needs each input's limits and rate limit in operating_point "
                               "(input_limits, input_rate_limits): linearise from a catalogue aircraft")
-        self.headroom = np.array([max(min(u0[n] - limits[n][0], limits[n][1] - u0[n]), 1e-6) for n in t.inputs])
-        self.rate = np.array([float(rates[n]) for n in t.inputs])
+        self.headroom, self.rate = input_headroom(t)
         scale = dict(self.objective.output_scale or {})
         unknown_scale = sorted(set(scale) - set(t.outputs))
         if unknown_scale:
@@ -455,16 +453,15 @@ def staged_search(cost: Any, starts: Sequence[np.ndarray], evals: int, *, restar
     from .search import SearchResult, best_start, search_scale, simplex_search, snapped
 
     nominal = lambda x: cost(x, (1.0,))  # noqa: E731
-    scales = [search_scale(x) if scale is None else np.asarray(scale, float) for x in starts]
-    first = best_start(nominal, [snapped(x, s) for x, s in zip(starts, scales, strict=True)])
-    given = scale
-    scale = search_scale(first.x) if scale is None else np.asarray(scale, float)
-    s1 = simplex_search(nominal, first, scale, max(int(0.6 * evals), 50))
+    fixed = None if scale is None else np.asarray(scale, float)
+    scale_at = lambda x: search_scale(x) if fixed is None else fixed  # noqa: E731
+    first = best_start(nominal, [snapped(x, scale_at(x)) for x in starts])
+    s1 = simplex_search(nominal, first, scale_at(first.x), max(int(0.6 * evals), 50))
     full = SearchResult(s1.x, float(cost(s1.x)), 1)
-    best = simplex_search(cost, full, scale, max(evals - int(0.6 * evals), 50))
+    best = simplex_search(cost, full, scale_at(first.x), max(evals - int(0.6 * evals), 50))
     nfev = first.evaluations + s1.evaluations + 1 + best.evaluations
     for _ in range(restarts if best.cost < INFEASIBLE else 0):
-        again = simplex_search(cost, best, search_scale(best.x) if given is None else given, max(evals // 2, 50))
+        again = simplex_search(cost, best, scale_at(best.x), max(evals // 2, 50))
         nfev += again.evaluations
         best = again
     robust = best.cost < INFEASIBLE
@@ -545,6 +542,16 @@ def input_limits_known(triple: DesignTriple) -> bool:
     op = triple.operating_point if isinstance(triple.operating_point, Mapping) else {}
     inputs = set(triple.inputs)
     return inputs <= set(op.get("input_limits", {})) and inputs <= set(op.get("input_rate_limits", {}))
+
+
+def input_headroom(triple: DesignTriple) -> tuple[np.ndarray, np.ndarray]:
+    """(h, ṙ): each input's headroom from trim to its nearer limit (at least 1e-6) and its rate limit, from a
+    triple whose operating point gives them (:func:`input_limits_known`)."""
+    op = triple.operating_point
+    limits, rates = op["input_limits"], op["input_rate_limits"]
+    u0 = dict(zip(triple.inputs, op.get("u0", [0.0] * triple.m), strict=True))
+    return (np.array([max(min(u0[n] - limits[n][0], limits[n][1] - u0[n]), 1e-6) for n in triple.inputs]),
+            np.array([float(rates[n]) for n in triple.inputs]))
 
 
 def has_flight_condition(triple: DesignTriple) -> bool:

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from .errors import DesignError
-from .flight_tuning import TURBULENCE_LEVELS, has_flight_condition
+from .flight_tuning import TURBULENCE_LEVELS, has_flight_condition, input_headroom
 from .gusts import DiscreteLoop, closed_loop_rms, flight_condition, gust_model_for
 from .ideal_model import unit_scale
 from .margins import EFFECTIVENESS_REQUIRED, MIL_GAIN_DB, MIL_PHASE_DEG
@@ -178,9 +178,7 @@ def _predicted_rows(plant: DesignTriple, loop: SampledLoop, req: Requirements) -
         return []
     law = loop.law
     dloop = DiscreteLoop(H_x=law.A_c, H_y=law.B_c, C_u=law.C_c, D_u=law.D_c, T=loop.period)
-    op = plant.operating_point
-    u0 = dict(zip(plant.inputs, op.get("u0", [0.0] * plant.m), strict=True))
-    limits, rates = op["input_limits"], op["input_rate_limits"]
+    headroom, rate_limit = input_headroom(plant)
     rows = []
     levels = dict.fromkeys((req.turbulence, *req.limit_turbulence))
     for level in levels:
@@ -195,10 +193,8 @@ def _predicted_rows(plant: DesignTriple, loop: SampledLoop, req: Requirements) -
         if level not in req.limit_turbulence:
             continue
         k = req.limit_sigmas
-        for u in plant.inputs:
-            lo, hi = (float(x) for x in limits[u])
-            head = max(min(u0[u] - lo, hi - u0[u]), 1e-12)
-            pos, rate = k * rms["inputs"][u] / head, 2.0 * rms["input_rates"][u] / float(rates[u])
+        for u, head, limit in zip(plant.inputs, headroom, rate_limit, strict=True):
+            pos, rate = k * rms["inputs"][u] / head, 2.0 * rms["input_rates"][u] / limit
             rows.append(_row(f"{u}: {k:g} sigma / headroom, {level}", pos, 1.0, "",
                              pos <= 1.0, f"{u}: {k:g} sigma excursion is {pos:.3g} of its headroom in {level} "
                              "turbulence", hard=False))

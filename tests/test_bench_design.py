@@ -15,7 +15,7 @@ def test_bench_design_reports_the_main_job_and_the_default_design(capsys):
     assert main(["bench", "--design", "--repeats", "1", "--json"]) == 0
     out = capsys.readouterr().out.splitlines()
     result = json.loads(out[-1])
-    for key in ("main_job_design_s", "default_design_s", "main_job_linearisations_s", "median_s"):
+    for key in ("main_job_design_s", "default_design_s", "median_s"):
         assert math.isfinite(result[key]) and result[key] > 0, key
     assert result["default_method"] == "static"  # the analysis's recommendation for the F-16's longitudinal_att
     assert any(line.startswith("the main job's design: ") for line in out)

@@ -17,9 +17,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         result = bench_design(repeats=args.repeats)
         text = (f"{result['benchmark']}: median {result['median_s']:.3f} s over {result['repeats']} runs "
                 f"(min {result['min_s']:.3f}, max {result['max_s']:.3f}); K(W) of the sliding matrix "
-                f"{result['K_W']:.4g}\nthe main job's design: {result['main_job_design_s']:.1f} s (after "
-                f"{result['main_job_linearisations_s']:.1f} s trimming and linearising its three points); the default "
-                f"design of its triple ({result['default_method']}): {result['default_design_s']:.1f} s")
+                f"{result['K_W']:.4g}\nthe main job's design: {result['main_job_design_s']:.1f} s (its three points "
+                f"trimmed and linearised, then designed); the default design of its triple "
+                f"({result['default_method']}): {result['default_design_s']:.1f} s")
     else:
         result = bench_closed_loop(duration_s=args.duration, repeats=args.repeats, controller=args.controller,
                                    compare_numpy=args.compare_numpy)
