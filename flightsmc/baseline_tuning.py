@@ -28,7 +28,7 @@ import numpy as np
 
 from .baseline import LQGOptions, input_scales, lqi_gains, output_scales
 from .errors import DesignError
-from .flight_tuning import INFEASIBLE, plant_labels, staged_search, tuning_problems
+from .flight_tuning import INFEASIBLE, plant_labels, plant_set_cost, staged_search, tuning_problems
 from .gusts import DiscreteLoop
 from .integral import augment
 from .triple import DesignTriple
@@ -80,7 +80,7 @@ def tune_baseline(triple: DesignTriple, opts: LQGOptions, outs: Sequence[str]) -
             loop = baseline_loop(lqi_gains(triple, scaled(x), outs), triple.C, T)
         except (DesignError, np.linalg.LinAlgError):
             return INFEASIBLE
-        return sum(p.cost([loop], factors=factors) for p in (problem, *others))
+        return plant_set_cost((problem, *others), [loop], factors=factors)
 
     bryson = np.concatenate([np.log(output_scales(triple) / y0), np.log(input_scales(triple) / u0)])
     starts = [bryson, np.zeros(triple.p + triple.m)]

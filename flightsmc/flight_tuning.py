@@ -163,12 +163,31 @@ def discrete_lyapunov_stack(A: np.ndarray, Q: np.ndarray, *, max_doublings: int 
     return None
 
 
+def largest_singular_value(M: np.ndarray) -> np.ndarray:
+    """σ̄ of each of a stack (..., m, m) of complex matrices.
+
+    For m ≤ 2 in closed form: with MᴴM = [[a, b], [b̄, c]], σ̄² = (a + c)/2 + √(((a - c)/2)² + |b|²), its larger
+    eigenvalue, written without differences of squares so that it is exact to rounding even where the two
+    singular values meet. A search scoring thousands of two-input loops needs it far more often than an SVD
+    (one LAPACK call per matrix) can afford; an SVD for larger m.
+    """
+    m = M.shape[-1]
+    if m == 1:
+        return np.abs(M[..., 0, 0])
+    if m == 2:
+        c0, c1 = M[..., :, 0], M[..., :, 1]
+        a = np.sum(np.abs(c0) ** 2, axis=-1)
+        c = np.sum(np.abs(c1) ** 2, axis=-1)
+        b = np.abs(np.sum(np.conj(c0) * c1, axis=-1))
+        return np.sqrt(0.5 * (a + c) + np.hypot(0.5 * (a - c), b))
+    return np.linalg.svd(M, compute_uv=False)[..., 0]
+
+
 def disk_margin_stack(G: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(α, phase margin [deg]) of :func:`disk_margin_fast` for each of a stack of loops, G (L, k, m, m)."""
     m = G.shape[-1]
     S = np.linalg.inv(np.eye(m) + G)
-    sv = np.linalg.svd(S - 0.5 * np.eye(m), compute_uv=False)[..., 0]
-    alpha = 1.0 / np.max(sv, axis=1)
+    alpha = 1.0 / np.max(largest_singular_value(S - 0.5 * np.eye(m)), axis=1)
     return alpha, np.degrees(2.0 * np.arctan(alpha / 2.0))
 
 
@@ -308,15 +327,16 @@ class TuningProblem:
         n, nf = self.triple.n, self.Phi_f.shape[0]
         return np.r_[0:n, nf:nf + nc]
 
-    def _rms(self, loops: Sequence[DiscreteLoop], A_cl: np.ndarray, Q: np.ndarray, Nv: np.ndarray
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    def _rms(self, loops: Sequence[DiscreteLoop], A_cl: np.ndarray, Q: np.ndarray, Nv: np.ndarray,
+             P: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
         """(σ_y, σ_u, σ_u̇, P), each with leading axes (L, k) over ``loops`` and effectiveness factors, of the stable
-        loops of :meth:`_closed_loops`; None when a Lyapunov series does not converge (a loop on the edge of
-        stability)."""
+        loops of :meth:`_closed_loops` (``P`` their state covariance when already solved); None when a Lyapunov
+        series does not converge (a loop on the edge of stability)."""
         L, k, N = A_cl.shape[0], A_cl.shape[1], A_cl.shape[2]
-        P = discrete_lyapunov_stack(A_cl.reshape(L * k, N, N), Q.reshape(L * k, N, N))
         if P is None:
-            return None
+            P = discrete_lyapunov_stack(A_cl.reshape(L * k, N, N), Q.reshape(L * k, N, N))
+            if P is None:
+                return None
         P = P.reshape(L, k, N, N)
         Cl = self.Cy_law
         D_u = np.stack([lp.D_u for lp in loops])
@@ -365,27 +385,30 @@ class TuningProblem:
         """G(e^{jωT}) = -K P at the plant input, (k, m, m), on :attr:`omega`."""
         return self._loop_frequency_responses([loop])[0]
 
-    def _loop_frequency_responses(self, loops: Sequence[DiscreteLoop]) -> np.ndarray:
-        """G(e^{jωT}) of each of ``loops`` (one controller size), (L, k, m, m)."""
+    def controller_responses(self, loops: Sequence[DiscreteLoop]) -> np.ndarray:
+        """K(e^{jωT}) = C_u (zI - H_x)⁻¹ H_y + D_u of each of ``loops`` (one controller size) on :attr:`z`,
+        (L, k, m, p): the same for every plant of a plant set at this rate (:func:`plant_set_cost`)."""
         nc, k = loops[0].H_x.shape[0], len(self.z)
         D_u = np.stack([lp.D_u for lp in loops])[:, None]
-        if nc:
-            zI = self.z[None, :, None, None] * np.eye(nc)
-            H_y = np.stack([lp.H_y for lp in loops])[:, None]
-            X = np.linalg.solve(zI - np.stack([lp.H_x for lp in loops])[:, None],
-                                np.broadcast_to(H_y, (len(loops), k, *H_y.shape[2:])))
-            K = np.stack([lp.C_u for lp in loops])[:, None] @ X + D_u
-        else:
-            K = np.broadcast_to(D_u, (len(loops), k, *D_u.shape[2:]))
-        return -K @ self.P_z
+        if not nc:
+            return np.broadcast_to(D_u, (len(loops), k, *D_u.shape[2:]))
+        zI = self.z[None, :, None, None] * np.eye(nc)
+        H_y = np.stack([lp.H_y for lp in loops])[:, None]
+        X = np.linalg.solve(zI - np.stack([lp.H_x for lp in loops])[:, None],
+                            np.broadcast_to(H_y, (len(loops), k, *H_y.shape[2:])))
+        return np.stack([lp.C_u for lp in loops])[:, None] @ X + D_u
 
-    def cost(self, loops: Sequence[DiscreteLoop], *, controller_unstable: float = 0.0,
-             factors: Sequence[float] | None = None) -> float:
-        """J of the module notes, worst over ``loops`` (the same law at several injection levels of its
-        boundary layer: the design must be good over the whole sector, not at one gain), summed over the
-        effectiveness ``factors`` (the objective's by default)."""
+    def _loop_frequency_responses(self, loops: Sequence[DiscreteLoop], K_z: np.ndarray | None = None) -> np.ndarray:
+        """G(e^{jωT}) = -K P of each of ``loops`` (one controller size), (L, k, m, m); ``K_z`` their
+        :meth:`controller_responses` when already computed."""
+        return -(self.controller_responses(loops) if K_z is None else K_z) @ self.P_z
+
+    def stable_loops(self, loops: Sequence[DiscreteLoop], factors: Sequence[float] | None = None
+                     ) -> float | tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The first step of :meth:`cost`: :meth:`_closed_loops` of ``loops`` at the effectiveness ``factors``
+        (the objective's by default) when every one decays as required (the nominal at the decay rate, a degraded
+        plant at all), else the search's penalty, INFEASIBLE (1 + the worst excess of spectral radius)."""
         factors = tuple(self.objective.effectiveness if factors is None else factors)
-        # A degraded plant must stay stable; the decay is for the nominal.
         bound = np.array([self.required_radius() if g == 1.0 else 1.0 for g in factors])
         A_cl, Q, Nv = self._closed_loops(loops, factors)
         rows = self._plant_rows(loops[0].H_x.shape[0])
@@ -394,7 +417,21 @@ class TuningProblem:
             if np.any(rho_l >= bound):
                 i = int(np.argmax(rho_l - bound))
                 return INFEASIBLE * (1.0 + float(rho_l[i] - bound[i]))
-        r = self._rms(loops, A_cl, Q, Nv)
+        return A_cl, Q, Nv
+
+    def cost(self, loops: Sequence[DiscreteLoop], *, controller_unstable: float = 0.0,
+             factors: Sequence[float] | None = None, K_z: np.ndarray | None = None,
+             stable: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None, P: np.ndarray | None = None) -> float:
+        """J of the module notes, worst over ``loops`` (the same law at several injection levels of its
+        boundary layer: the design must be good over the whole sector, not at one gain), summed over the
+        effectiveness ``factors`` (the objective's by default). ``K_z`` (:meth:`controller_responses`),
+        ``stable`` (:meth:`stable_loops`) and ``P`` (their covariance) when already computed."""
+        if stable is None:
+            first = self.stable_loops(loops, factors)
+            if isinstance(first, float):
+                return first
+            stable = first
+        r = self._rms(loops, *stable, P)
         if r is None:
             return INFEASIBLE
         sy, su, sdu, _ = r
@@ -403,7 +440,7 @@ class TuningProblem:
                 + np.sum(np.maximum(rate - 1.0, 0.0) ** 2, axis=(1, 2)))
         J = (np.sum((sy / self.y_scale) ** 2, axis=(1, 2)) + np.sum(pos**2, axis=(1, 2))
              + np.sum(rate**2, axis=(1, 2)) + LIMIT_WEIGHT * over)
-        _, pm = disk_margin_stack(self._loop_frequency_responses(loops))
+        _, pm = disk_margin_stack(self._loop_frequency_responses(loops, K_z))
         target = self.objective.phase_margin_deg
         J = J + 0.05 * np.maximum(0.0, target - pm) ** 2 / target
         return float(np.max(J)) + 10.0 * max(0.0, controller_unstable)
@@ -427,6 +464,40 @@ class TuningProblem:
                              "limit_sigmas": self.objective.limit_sigmas,
                              "rate_limit": dict(zip(t.inputs, self.rate.tolist(), strict=True))}
         return out
+
+
+def plant_set_cost(problems: Sequence[TuningProblem], loops: Sequence[DiscreteLoop], *,
+                   controller_unstable: float = 0.0, factors: Sequence[float] | None = None) -> float:
+    """The cost of one law on a plant set: :meth:`TuningProblem.cost` of ``loops`` on each of ``problems``
+    (the design plant first), added.
+
+    The parts that do not depend on the plant are shared: the controller's frequency response is computed
+    once, and the stable loops' covariances are solved in one batch (each padded with zero rows to the
+    largest state, which leaves its own block exact).
+    """
+    K_z = problems[0].controller_responses(loops)
+    stable = [p.stable_loops(loops, factors) for p in problems]
+    solved = [s for s in stable if not isinstance(s, float)]
+    Ps: list[np.ndarray | None] = [None] * len(stable)
+    if len(solved) > 1:
+        N = max(A_cl.shape[-1] for A_cl, _, _ in solved)
+        pad = [(N - A_cl.shape[-1], A_cl.shape[0] * A_cl.shape[1]) for A_cl, _, _ in solved]
+        A = np.concatenate([np.pad(A_cl.reshape(b, *A_cl.shape[2:]), ((0, 0), (0, d), (0, d)))
+                            for (A_cl, _, _), (d, b) in zip(solved, pad, strict=True)])
+        Q = np.concatenate([np.pad(Q_cl.reshape(b, *Q_cl.shape[2:]), ((0, 0), (0, d), (0, d)))
+                            for (_, Q_cl, _), (d, b) in zip(solved, pad, strict=True)])
+        P = discrete_lyapunov_stack(A, Q)
+        if P is not None:  # else each plant is solved alone, and only one on the edge of stability is infeasible
+            parts = iter(np.split(P, np.cumsum([b for _, b in pad])[:-1]))
+            for i, s in enumerate(stable):
+                if not isinstance(s, float):
+                    n_i = s[0].shape[-1]
+                    Ps[i] = next(parts)[:, :n_i, :n_i]
+    total = 0.0
+    for p, s, P_i in zip(problems, stable, Ps, strict=True):
+        total += s if isinstance(s, float) else p.cost(loops, controller_unstable=controller_unstable, factors=factors,
+                                                         K_z=K_z if p.hz == problems[0].hz else None, stable=s, P=P_i)
+    return total
 
 
 def staged_search(cost: Any, starts: Sequence[np.ndarray], evals: int, *, restarts: int = 0,

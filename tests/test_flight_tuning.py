@@ -435,3 +435,43 @@ def test_the_doubling_lyapunov_solution_satisfies_its_equation_and_refuses_an_un
     assert np.max(np.abs(residual)) <= 1e-9 * np.max(np.abs(P))
     A[1] *= 1.02  # spectral radius 1.0098: the series diverges
     assert discrete_lyapunov_stack(A, Q) is None
+
+
+@pytest.mark.parametrize("m", [1, 2, 3])
+def test_the_largest_singular_value_in_closed_form_is_the_svds(m):
+    """σ̄ of the disk margins (closed form for one and two inputs) agrees with numpy's SVD to 1e-12 relative, on
+    random complex stacks and on rank-one and scaled-identity matrices, where the discriminant is 0."""
+    from flightsmc.flight_tuning import largest_singular_value
+
+    rng = np.random.default_rng(m)
+    M = rng.standard_normal((4, 50, m, m)) + 1j * rng.standard_normal((4, 50, m, m))
+    v = rng.standard_normal((m, 1)) + 1j * rng.standard_normal((m, 1))
+    M[0, 0] = v @ v.conj().T  # rank one
+    M[0, 1] = (2.0 - 1.0j) * np.eye(m)  # equal singular values
+    want = np.linalg.svd(M, compute_uv=False)[..., 0]
+    np.testing.assert_allclose(largest_singular_value(M), want, rtol=1e-12)
+
+
+@pytest.mark.jsbsim
+def test_a_plant_sets_cost_is_the_sum_of_each_plants_cost(thesis_designs):
+    """plant_set_cost shares the controller's response and solves every plant's covariance in one padded batch; the
+    total equals the plants' own costs added, to 1e-9 relative, for plants of different state sizes (one with
+    actuator lags) and with a plant that is infeasible at its factors."""
+    from flightsmc.flight.engine import augment_engine_lag
+    from flightsmc.flight_tuning import INFEASIBLE, plant_set_cost
+
+    _, designs = thesis_designs
+    triple, d = designs["lateral"]
+    lagged = augment_engine_lag(triple, 0.05, input=triple.inputs[0], state="lag")
+    obj = FlightObjective(effectiveness=(1.0, 0.6))
+    problems = [TuningProblem(triple, 60.0, obj), TuningProblem(lagged, 60.0, obj)]
+    assert problems[1].Phi_f.shape[0] > problems[0].Phi_f.shape[0]
+    base = _loop(d)
+    loops = [base, DiscreteLoop(H_x=base.H_x, H_y=0.5 * base.H_y, C_u=base.C_u, D_u=0.8 * base.D_u, T=base.T)]
+    want = sum(p.cost(loops) for p in problems)
+    assert want < INFEASIBLE
+    assert plant_set_cost(problems, loops) == pytest.approx(want, rel=1e-9)
+    wild = [DiscreteLoop(H_x=lp.H_x, H_y=lp.H_y, C_u=lp.C_u, D_u=-40.0 * lp.D_u, T=lp.T) for lp in loops]
+    want_wild = sum(p.cost(wild) for p in problems)
+    assert want_wild >= INFEASIBLE
+    assert plant_set_cost(problems, wild) == pytest.approx(want_wild, rel=1e-9)

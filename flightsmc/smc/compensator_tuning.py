@@ -26,7 +26,7 @@ import numpy as np
 
 from ..canonical import CanonicalForm
 from ..errors import DesignError
-from ..flight_tuning import INFEASIBLE, TuningProblem, speed_penalty, staged_search
+from ..flight_tuning import INFEASIBLE, TuningProblem, plant_set_cost, speed_penalty, staged_search
 from ..gusts import DiscreteLoop
 from ..robust import PoleRegion
 from ..sampled import SurfaceLawTemplate
@@ -236,7 +236,7 @@ def tune_compensator(problem: TuningProblem, cf: CanonicalForm, q: int, K_hat0: 
             loops = [loop, compensator_loop(B, C, g, problem.T, kappa)]
         except (np.linalg.LinAlgError, DesignError):
             return INFEASIBLE
-        return (sum(p.cost(loops, factors=factors) for p in (problem, *others))
+        return (plant_set_cost((problem, *others), loops, factors=factors)
                 + speed_penalty(speed, max_pole) + speed_penalty(float(np.max(gamma)), max_pole / 3))
 
     logit = lambda b: math.log(min(max(b, 1e-3), 1 - 1e-3) / (1 - min(max(b, 1e-3), 1 - 1e-3)))  # noqa: E731

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..canonical import RegularForm, observer_canonical_form, observer_coordinates
-from ..flight_tuning import INFEASIBLE, TuningProblem, speed_penalty, staged_search
+from ..flight_tuning import INFEASIBLE, TuningProblem, plant_set_cost, speed_penalty, staged_search
 from ..gusts import DiscreteLoop
 from .observer_equations import lyapunov_P2, observer_gain
 
@@ -147,20 +147,16 @@ def tune_observer(problem: TuningProblem, rf: RegularForm, K0: np.ndarray, K_s0:
                 + max(0.0, float(np.max(par.sliding.real)) - sliding_re_max))
         if viol > 0:
             return INFEASIBLE * (1.0 + viol)
-        loops, worst_comp, speed = [], -math.inf, 0.0
-        for level in INJECTION_LEVELS:
-            G_nu = level * par.G_nu
-            loop, A_c = observer_loop(A, B, C, par.K, par.L, par.S, par.G_l, G_nu, problem.T)
-            # The compensator's own poles and the observer error poles eig(A - L_i C) (those of the
-            # closed loop besides the sliding poles and -α/2) within max_pole (a steep penalty beyond):
-            # Heun steps stay accurate.
-            comp = np.linalg.eigvals(A_c)
-            obs = np.linalg.eigvals(A - (par.L + par.K @ G_nu) @ C)
-            speed = max(speed, float(np.max(np.abs(comp))), float(np.max(np.abs(obs))))
-            worst_comp = max(worst_comp, float(np.max(comp.real)))
-            loops.append(loop)
-        unstable = max(worst_comp, 0.0)
-        return (sum(p.cost(loops, controller_unstable=unstable, factors=factors) for p in (problem, *others))
+        made = [observer_loop(A, B, C, par.K, par.L, par.S, par.G_l, level * par.G_nu, problem.T)
+                for level in INJECTION_LEVELS]
+        loops = [loop for loop, _ in made]
+        # The compensator's own poles and the observer error poles eig(A - L_i C) (those of the closed loop
+        # besides the sliding poles and -α/2) within max_pole (a steep penalty beyond): Heun steps stay accurate.
+        comp = np.linalg.eigvals(np.stack([A_c for _, A_c in made]))
+        obs = np.linalg.eigvals(np.stack([A - (par.L + level * par.K @ par.G_nu) @ C for level in INJECTION_LEVELS]))
+        speed = max(float(np.max(np.abs(comp))), float(np.max(np.abs(obs))))
+        unstable = max(float(np.max(comp.real)), 0.0)
+        return (plant_set_cost((problem, *others), loops, controller_unstable=unstable, factors=factors)
                 + speed_penalty(speed, max_pole))
 
     # Start from the first design's K, K_s and A22s, with the injection gain of least cost among a few

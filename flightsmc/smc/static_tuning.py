@@ -24,7 +24,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..canonical import CanonicalForm
-from ..flight_tuning import INFEASIBLE, TuningProblem, speed_penalty, staged_search
+from ..flight_tuning import INFEASIBLE, TuningProblem, plant_set_cost, speed_penalty, staged_search
 from ..gusts import DiscreteLoop
 from ..robust import PoleRegion
 
@@ -96,7 +96,7 @@ def tune_static(problem: TuningProblem, cf: CanonicalForm, K0: np.ndarray, F2: n
         except np.linalg.LinAlgError:
             return INFEASIBLE
         speed = float(np.max(np.abs(np.linalg.eigvals(A + B @ loop.D_u @ C))))
-        return (sum(p.cost([loop], factors=factors) for p in (problem, *others))
+        return (plant_set_cost((problem, *others), [loop], factors=factors)
                 + speed_penalty(speed, max_pole) + speed_penalty(float(np.max(gamma)), max_pole / 3))
 
     # Starts: the first design's K with a grid of β and (common) rates; the search runs from the best.
