@@ -44,9 +44,9 @@ def _fly(d, tp, *, seed, duration=30.0, **extra):
 def test_main_job_tracks_like_the_lqg_inside_every_limit(pair):
     # Acceptance: no input position-limited on more than 5 % of the steps or rate-limited on more than 10 %; SMC
     # V RMS <= 1.1 x and theta RMS <= 1.2 x the LQG's, averaged over the points (mean of the per-point ratios), on
-    # the main job's 60 s flights, the lateral axis held. Measured (2-core AMD EPYC): throttle rate-limited on 3.4 /
-    # 3.4 / 1.3 % of the steps, theta RMS 0.76 / 0.69 / 0.61 mrad against the LQG's 1.19 / 0.98 / 0.81 (ratios
-    # 0.64 / 0.71 / 0.75), V 3.92 / 3.67 / 2.62 ft/s against 3.46 / 3.41 / 2.55 (1.13 / 1.08 / 1.03, mean 1.08).
+    # the main job's 60 s flights, the lateral axis held. Measured (2-core AMD EPYC): throttle rate-limited on 4.7 /
+    # 5.2 / 1.7 % of the steps, theta RMS 1.12 / 1.14 / 1.20 mrad against the LQG's 1.19 / 0.98 / 0.81 (ratios
+    # 0.94 / 1.16 / 1.49, mean 1.20), V 3.77 / 3.61 / 2.60 ft/s against 3.46 / 3.41 / 2.55 (1.09 / 1.06 / 1.02).
     tps, smc, lqg = pair
     ratios = {"V": [], "theta": []}
     for i, point in enumerate(SPEC.flight_points):
@@ -83,10 +83,10 @@ def test_integral_action_removes_the_cg_shift_error(pair):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
-    "the design the tunings' machine-independent search reaches (flightsmc.search) tracks theta 0.5-0.7x the LQG's "
-    "but V 1.03-1.18x: with elevator 0.5 and throttle 0.6 its worst normalised RMS is V's, 0.468 against the LQG's "
-    "0.396 (theta 1.00 / 0.78 / 0.64 mrad against 2.03 / 1.34 / 0.93; V 4.68 / 4.27 / 2.99 ft/s against 3.96 / "
-    "3.80 / 2.80), measured on a 2-core AMD EPYC. Its airspeed tuning is open work"))
+    "the design tuned from the scenario's requirements alone: with elevator 0.5 and throttle 0.6 its worst "
+    "normalised RMS is V's, 0.451 against the LQG's 0.396 (theta 2.62 / 1.38 / 1.06 mrad against 2.03 / 1.34 / "
+    "0.93; V 4.51 / 4.20 / 3.01 ft/s against 3.96 / 3.80 / 2.80), measured on a 2-core AMD EPYC. Its airspeed "
+    "tuning is open work"))
 def test_effectiveness_loss_leaves_the_smc_no_worse_than_the_lqg(pair):
     # Effectiveness elevator 0.5, throttle 0.6 (unknown to both laws), light turbulence, the main job's 60 s at the
     # three points with seeds 0, 1, 2: the worst normalised tracking RMS (theta / 0.05 rad, V / 10 ft/s) over the

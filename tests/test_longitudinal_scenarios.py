@@ -44,17 +44,15 @@ def test_b737_longitudinal_flies_inside_the_limits_and_tracks_like_the_lqg(tmp_p
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "with the lateral axis held (the default since both axes are flown) the LQG tracks theta 3-5x better: theta "
-    "RMS SMC 24.5 / 23.1 / 20.8 mrad against the LQG's 5.5 / 4.8 / 6.7 at 80 / 100 / 120 KCAS (V 0.89 / 0.92 / "
-    "0.75 of the LQG's), measured on a 2-core AMD EPYC; flown with the lateral axis free the airframe banked "
-    "22-51 deg and the ratios were 1.12 / 0.24 / 1.56. The SMC's theta RMS is also above the tuning's default "
-    "acceptable RMS (0.25 x 0.05 = 0.0125 rad): its tuning is open work"))
+    "tuned from the scenario's requirements alone the static SMC stays inside every limit and tracks V better than "
+    "the LQG (V 4.75 / 5.35 / 5.39 ft/s against 5.65 / 6.59 / 6.74, mean ratio 0.82) but theta 3.3x worse (11.7 / "
+    "10.2 / 9.6 mrad against 3.0 / 2.7 / 4.4) at 80 / 100 / 120 KCAS, seeds 0-2, measured on a 2-core AMD EPYC; the "
+    "LQG limit-cycles on the elevator's rate limit at 120 KCAS (rate-limited on 85 % of the steps; the LQI tuned to "
+    "the same requirements on 71 %). theta is inside its acceptable RMS (12.5 mrad): the trade is the tuner's"))
 def test_c172x_longitudinal_flies_inside_the_limits_up_to_its_top_speed(tmp_path):
     """All three points meet the limits, 120 KCAS too: 4 kt below the c172x's full-power level speed, where the
-    throttle has 0.12 of travel above trim. Tuned with the defaults (3 predicted RMS inside the headroom, 2.5 ft/s
-    acceptable airspeed RMS) the throttle was position-limited there on 7.6 % of the steps (seed 2); the scenario
-    tunes with ``limit_sigmas`` 4 and 4.5 ft/s and measured 4.2 %. The LQG, for scale, is position-limited on more
-    than 10 % there and limit-cycles on the elevator's rate limit at 100 and 120 KCAS."""
+    throttle has 0.12 of travel above trim; the scenario states a 4σ throttle excursion inside the headroom there.
+    The LQG, for scale, limit-cycles on the elevator's rate limit at 120 KCAS."""
     spec, smc, lqg = _pair("c172x_longitudinal", tmp_path)
     assert [r["flight_point"] for r in smc][-1] == "vc_kts=120,alt_ft=3000"
     assert spec.options()["limit_sigmas"] == 4.0
@@ -62,4 +60,4 @@ def test_c172x_longitudinal_flies_inside_the_limits_up_to_its_top_speed(tmp_path
         assert_stable_inside_limits(row)
     ratios = _mean_ratios(spec, smc, lqg)
     assert all(r <= 1.2 for r in ratios.values()), ratios
-    assert max(r["inputs"]["throttle"]["position_limited_fraction"] for r in lqg) > 0.10  # the baseline's, for scale
+    assert max(r["inputs"]["elevator"]["rate_limited_fraction"] for r in lqg) > 0.20  # the baseline's, for scale

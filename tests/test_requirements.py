@@ -126,6 +126,7 @@ def test_a_scenario_declares_requirements_and_holds_every_method_to_them():
     """The main job states its requirements once: its own method is tuned for them (they reach its options), and so
     is a baseline flown in its place (flight-tuned, with the same plant set and budget), both held to them."""
     from flightsmc.catalogue import load_scenario
+    from flightsmc.methods import method
 
     spec = load_scenario("f16_longitudinal").SPEC
     req = spec.requirements
@@ -135,9 +136,12 @@ def test_a_scenario_declares_requirements_and_holds_every_method_to_them():
     assert own["tuning_points"] == req.flight_points and own["tuning_actuator_tau_s"] == req.actuator_tau_s
     lqi = spec.options("lqi")
     assert lqi["flight_tuning"] is True and lqi["output_scale"] == req.acceptable_rms
-    assert lqi["tuning_points"] == req.flight_points and lqi["tuning_evals"] == 1500 and lqi["tuning_restarts"] == 3
+    own_budget = method("observer").make_options({})
+    assert lqi["tuning_points"] == req.flight_points and lqi["tuning_evals"] == own_budget.tuning_evals
+    assert lqi["tuning_restarts"] == own_budget.tuning_restarts
     assert not {"delta", "K_gamma", "integral"} & set(lqi)
-    assert not {"output_scale", "decay_rate", "limit_sigmas", "tuning_points"} & set(spec.design_options)
+    # Declared by requirements alone: the scenario chooses the structure (integral outputs), never a tuned number.
+    assert set(spec.design_options) == {"integral"} and not spec.method_options
 
 
 def test_the_tuned_baselines_loop_is_the_law_that_flies():
