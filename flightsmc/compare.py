@@ -49,9 +49,11 @@ COMPARE_APPLICATION_ID = "flightsmc-compare"
 RUN_COLOURS = ((110, 180, 255), (255, 170, 60), (140, 230, 120), (240, 110, 200), (190, 160, 255), (90, 220, 210))
 _COMMAND = (235, 235, 235)
 _LIMIT = (255, 90, 90)
+_BAND = (120, 220, 120, 160)  # a requirement's acceptable RMS, as the run recordings draw it
 
 #: Limit and reference lines: drawn in their own colour, not a run's, and shown once when the runs share them.
-_LINES = {"min": _LIMIT, "max": _LIMIT, "rate_min": _LIMIT, "rate_max": _LIMIT, "one": _LIMIT, "command": _COMMAND}
+_LINES = {"min": _LIMIT, "max": _LIMIT, "rate_min": _LIMIT, "rate_max": _LIMIT, "one": _LIMIT, "command": _COMMAND,
+          "acceptable_hi": _BAND, "acceptable_lo": _BAND}
 
 
 class CompareError(FlightSmcError):
@@ -442,7 +444,8 @@ def comparison_blueprint(runs: Sequence[RecordedRun],
     tabs = []
     tracking = [(_overlay(runs, f"{y} [{unit_of[y]}]: command, ideal and measured of every run",
                           [f"outputs/{y}/measured", f"outputs/{y}/ideal", f"outputs/{y}/command"]),
-                 _overlay(runs, f"{y} error: ideal - measured [{unit_of[y]}]", [f"outputs/{y}/error"]))
+                 _overlay(runs, f"{y} error: ideal - measured [{unit_of[y]}] against the acceptable RMS",
+                          [f"outputs/{y}/error", f"outputs/{y}/acceptable_hi", f"outputs/{y}/acceptable_lo"]))
                 for y in outputs]
     columns = [rrb.Vertical(*[_view(p, values, h) for p in pair if p is not None]) for pair in tracking
                if any(pair)]

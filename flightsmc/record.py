@@ -92,6 +92,9 @@ _RATE_LIMITED = (255, 210, 40)
 _RATE = (120, 230, 160)
 _RATE_LIMIT = (255, 150, 60)
 _COMMAND = (235, 235, 235)
+# The requirement's acceptable RMS: a quiet green band around zero on the error plots.
+_BAND = (120, 220, 120, 160)
+_BAND_SERIES = ("acceptable_hi", "acceptable_lo")
 _NORM = (240, 240, 240)
 _DELTA = (255, 130, 130)
 _PALETTE = ((90, 200, 255), (255, 200, 60), (140, 240, 120), (255, 120, 200), (180, 150, 255), (255, 150, 90),
@@ -138,6 +141,8 @@ class RunRecord:
         The pilot's command: the reference the ideal model is driven with, per tracked output (design units).
     rate_limits : mapping of input name to float
         Rate limit of each input [input unit/s]; drawn as ±limit lines on the input's rate plot.
+    acceptable_rms : mapping of output name to float
+        The requirement's acceptable RMS of each output (design units); drawn as a ± band on its error plot.
     """
 
     t: np.ndarray
@@ -160,6 +165,7 @@ class RunRecord:
     metrics: Mapping[str, Any] = field(default_factory=dict)
     commands: Mapping[str, np.ndarray] = field(default_factory=dict)
     rate_limits: Mapping[str, float] = field(default_factory=dict)
+    acceptable_rms: Mapping[str, float] = field(default_factory=dict)
 
 
 def display_unit(unit: str | None) -> tuple[str, float]:
@@ -343,6 +349,14 @@ def _scaled(record: RunRecord) -> _Scaled:
     return _Scaled(outputs, ideal, error, commands, units, flight, s)
 
 
+def _band(record: RunRecord, name: str) -> float | None:
+    """The acceptable RMS of output ``name`` in recorded units, or None when the record has none."""
+    value = record.acceptable_rms.get(name)
+    if value is None or not (math.isfinite(value) and value > 0):
+        return None
+    return float(value) * display_unit(record.units.get(name))[1]
+
+
 def _body_scale(position_ft: np.ndarray | None) -> float:
     """Drawn size of a 50 ft aircraft: true size, or larger so that it is 1/25 of the flown path."""
     if position_ft is None or len(position_ft) == 0:
@@ -362,6 +376,9 @@ def layout_of(record: RunRecord) -> Layout:
     for name in sc.outputs:
         plots[f"outputs/{name}"] = data_range([sc.outputs[name], sc.ideal.get(name, []), sc.commands.get(name, [])],
                                                1 + (name in sc.ideal) + (name in sc.commands))
+        band = _band(record, name)
+        if band is not None:  # the band's two lines make the range fixed, and shared by the runs of a folder
+            plots[f"errors/{name}"] = data_range([sc.error[name], [-band, band]], 3)
     for name, series in record.inputs.items():
         flags = [f for f in (record.position_limited.get(name), record.rate_limited.get(name))
                  if f is not None and np.any(f)]
@@ -428,7 +445,9 @@ def layout_blueprint(layout: Layout, *, tab: int = 0) -> rrb.Blueprint:
     outputs = [time_series_view(f"/outputs/{n}", f"{n} [{u}]",
                                 contents=["$origin/ideal", "$origin/command", "$origin/measured"],
                                 plot=r.get(f"outputs/{n}"), height_pt=out_h) for n, u in layout.outputs]
-    errors = [time_series_view(f"/outputs/{n}", f"{n} error: ideal - measured [{u}]", contents=["$origin/error"])
+    errors = [time_series_view(f"/outputs/{n}", f"{n} error: ideal - measured [{u}]",
+                               contents=["$origin/error", *(f"$origin/{k}" for k in _BAND_SERIES)],
+                               plot=r.get(f"errors/{n}"), height_pt=out_h * 2 / 3)
               for n, u in layout.outputs]
     if paired:
         tabs = [rrb.Horizontal(*[rrb.Vertical(o, e, row_shares=[3, 2]) for o, e in zip(outputs, errors, strict=True)],
@@ -732,6 +751,12 @@ def _log_record(rec: rr.RecordingStream, record: RunRecord, layout: Layout) -> N
         send_series(rec, f"outputs/{name}/measured", t, series)
         _style(rec, f"outputs/{name}/error", f"{name} error [{unit}]", _ERROR, 1.2)
         send_series(rec, f"outputs/{name}/error", t, sc.error[name])
+        band = _band(record, name)
+        if band is not None:
+            for key, sign in zip(_BAND_SERIES, (1.0, -1.0), strict=True):
+                _style(rec, f"outputs/{name}/{key}", f"{'+' if sign > 0 else '-'}acceptable RMS {band:.3g} [{unit}]",
+                       _BAND, 1.0)
+                send_series(rec, f"outputs/{name}/{key}", ends, np.full(2, sign * band))
     labels = switching_labels(sc.s.shape[1], tuple(record.inputs), tuple(record.outputs))
     for i in range(sc.s.shape[1]):
         _style(rec, f"switching/s{i + 1}", f"{labels[i]} [-]", _PALETTE[i % len(_PALETTE)], 1.2)

@@ -250,6 +250,17 @@ def predicted_unmet(design: Any) -> list[str]:
     return [r["text"] for r in design.info.get("requirements") or [] if r.get("hard") is False and not r["met"]]
 
 
+def acceptable_rms_of(design: Any) -> dict[str, float]:
+    """The acceptable RMS of each output of ``design``'s triple in its design units, as the requirements the design
+    was held to state it (their defaults for the outputs they do not name); empty for a design held to none (one
+    written before designs recorded their requirements)."""
+    stated = design.info.get("requirements_stated")
+    if not isinstance(stated, Mapping):
+        return {}
+    given = {o: float(v) for o, v in (stated.get("acceptable_rms") or {}).items() if o in design.triple.outputs}
+    return Requirements(acceptable_rms=given or None).acceptable(design.triple)
+
+
 def design_unmet(design: Any) -> list[str]:
     """The hard requirements a design does not meet: from its table (``info["requirements"]``), or for a design
     file written before its table had a ``hard`` column, its margins against MIL-F-9490D and the effectiveness

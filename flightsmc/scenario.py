@@ -27,7 +27,7 @@ from .flight.closed_loop import Command, FlightConfig, FlightRun, Turbulence, ch
 from .flight.config import MAX_SEED
 from .formatting import format_complex
 from .record import write_recording
-from .requirements import Requirements, design_unmet, predicted_unmet
+from .requirements import Requirements, acceptable_rms_of, design_unmet, predicted_unmet
 from .safe_io import cli_number, controller_frames, strict_float, write_json
 from .smcdesign import SMCDesign
 
@@ -297,7 +297,7 @@ def fly_points(design: SMCDesign, ac: Any, trims: Sequence[Any], base: FlightCon
                 "unmet_requirements": "; ".join(design_unmet(design)) or None, "other_axes": axes_note}
         where = "" if controller == "python" else f" · {controller}"
         title = f"{name} · {ac.name} · {design.method}{where} · {tp.flight_point.label}"
-        rrd = write_recording(out / f"{stem}.rrd", run.record(title, info),
+        rrd = write_recording(out / f"{stem}.rrd", run.record(title, info, acceptable_rms=acceptable_rms_of(design)),
                               recording_id=f"{name}-{design.method}-{controller}-{stem}-seed{run_seed}")
         metrics = dict(run.metrics) | {"flight_point": tp.flight_point.label, "design_point": design_point,
                                        "method": design.method, "seed": run_seed, "wall_time_s": wall,

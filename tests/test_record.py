@@ -450,3 +450,43 @@ def test_switching_functions_are_named_after_their_inputs_and_norm_over_delta_ha
     assert set(series["/switching/one"][1]) == {1.0}
     assert rec_mod.switching_labels(3, ("a", "b"), ("x", "y", "z")) == ["s1 (x)", "s2 (y)", "s3 (z)"]
     assert rec_mod.switching_labels(1, ("a", "b"), ("x", "y")) == ["s1"]
+
+
+def test_the_acceptable_rms_is_a_band_on_the_error_plot_with_a_range_shared_by_the_runs(tmp_path):
+    """A record that carries its requirement's acceptable RMS draws ±RMS lines (recorded units: theta 5 mrad is
+    0.2865 deg) under the error, and the error plot's y range holds the band and the error; two runs of a folder
+    merge to one range that holds both, so that flicking between them does not rescale the plot."""
+    from dataclasses import replace
+
+    record = replace(synthetic(), acceptable_rms={"theta": 0.005, "V": 1.2})
+    path = write_recording(tmp_path / "band.rrd", record)
+    series = read_series(path)
+    for name, want in (("theta", 0.005 * DEG), ("V", 1.2)):
+        _, hi = series[f"/outputs/{name}/acceptable_hi"]
+        _, lo = series[f"/outputs/{name}/acceptable_lo"]
+        np.testing.assert_allclose(hi, want, rtol=1e-12)
+        np.testing.assert_allclose(lo, -want, rtol=1e-12)
+    assert "/outputs/q/acceptable_hi" not in series  # no requirement named, no band
+    lay = read_layout(path)
+    lo, hi, n = lay.plots["errors/theta"]
+    err = series["/outputs/theta/error"][1]
+    assert n == 3 and lo <= min(-0.005 * DEG, err.min()) and hi >= max(0.005 * DEG, err.max())
+    assert "errors/q" not in lay.plots
+    wide = replace(record, ideal={k: 3.0 * v for k, v in record.ideal.items()})
+    merged = merge_layouts([lay, layout_of(wide)])
+    lo_w, hi_w, _ = layout_of(wide).plots["errors/theta"]
+    assert merged.plots["errors/theta"][:2] == (min(lo, lo_w), max(hi, hi_w)) and hi_w > hi
+
+
+def test_a_designs_acceptable_rms_is_what_its_requirements_state():
+    """The band comes from the requirements the design was held to: the stated RMS where named, the default
+    (a quarter of the output's unit scale) elsewhere; none for a design file without requirements."""
+    from types import SimpleNamespace
+
+    from flightsmc.requirements import Requirements, acceptable_rms_of
+
+    triple = SimpleNamespace(outputs=("q", "V", "theta"), units={"q": "rad/s", "V": "ft/s", "theta": "rad"})
+    stated = Requirements(acceptable_rms={"theta": 0.005, "V": 1.2}).to_dict()
+    got = acceptable_rms_of(SimpleNamespace(triple=triple, info={"requirements_stated": stated}))
+    assert got == {"theta": 0.005, "V": 1.2, "q": Requirements().acceptable(triple)["q"]}
+    assert acceptable_rms_of(SimpleNamespace(triple=triple, info={})) == {}

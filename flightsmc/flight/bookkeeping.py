@@ -88,9 +88,11 @@ class FlightRun:
         """True when the run completed its duration without diverging."""
         return self.end_reason == "completed"
 
-    def record(self, title: str, properties: Mapping[str, Any] | None = None) -> RunRecord:
+    def record(self, title: str, properties: Mapping[str, Any] | None = None, *,
+               acceptable_rms: Mapping[str, float] | None = None) -> RunRecord:
         """The Rerun record of this run (see :mod:`flightsmc.record`), named ``title``; ``properties``
-        (aircraft, channel, design point, method, seed ...) are recorded with the flight point."""
+        (aircraft, channel, design point, method, seed ...) are recorded with the flight point, and
+        ``acceptable_rms`` (per output, design units) is drawn as a band on the error plots."""
         flags = {"position_limited": self.position_limited, "rate_limited": self.rate_limited}
         return RunRecord(
             t=self.t,
@@ -102,6 +104,7 @@ class FlightRun:
             position_ft=self.position_ft, quaternion_xyzw=self.quaternion_xyzw, events=self.events, title=title,
             units=self.units, metrics=self.metrics, commands=self.commands, rate_limits=self.rate_limits,
             properties={"flight_point": self.flight_point, **(properties or {})},
+            acceptable_rms={o: float(v) for o, v in (acceptable_rms or {}).items() if o in self.outputs},
             **{key: {} if f is None else {n: f[:, i] for i, n in enumerate(self.inputs)} for key, f in flags.items()},
         )
 
