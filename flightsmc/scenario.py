@@ -61,9 +61,9 @@ class ScenarioSpec:
         Keyword options of the design (``region`` as text, ``delta``, ``K_a`` ...); another ``--method`` takes
         those it accepts (:func:`options_for`).
     method_options : mapping
-        Per method name, options whose meaning is that method's alone (the main job's
-        ``{"observer": {"delta": 30.0, "K_gamma": 0.3}}``: the observer's boundary layer and switching gain;
-        the static design's ``delta`` bounds another switching function); passed to that method only.
+        Per method name, options whose meaning is that method's alone (``{"observer": {"delta": 30.0}}``: the
+        observer's boundary layer; the static design's ``delta`` bounds another switching function); passed to
+        that method only.
     duration_s : float
         Default duration of each run.
     controller_hz : float
@@ -106,7 +106,8 @@ class ScenarioSpec:
         <flightsmc.requirements.Requirements.tuning_options>`), another those it takes (:func:`options_for`); and
         ``method_options[method]``. A baseline (lqg, lqi) of a scenario that states requirements is flight-tuned
         for them (:mod:`flightsmc.baseline_tuning`) with the scenario's plant set and the same budget as its own
-        method's tuning."""
+        method's tuning; an LQI baseline integrates the tracked outputs (its default, by rank alone, can pick an
+        output whose integral another output already is: p beside phi)."""
         from .methods import method as method_entry
 
         name = self.method if method is None else method
@@ -119,6 +120,8 @@ class ScenarioSpec:
             base |= stated | {"flight_tuning": True,
                               "tuning_evals": int(getattr(own, "tuning_evals", 1500)),
                               "tuning_restarts": int(self.design_options.get("tuning_restarts", 0))}
+        if name == "lqi" and name != self.method and self.tracked:
+            base["integral"] = ",".join(self.tracked)  # a baseline integrates what the scenario tracks
         return base | dict(self.method_options.get(name, {}))
 
 

@@ -10,11 +10,9 @@ Purpose: the static output-feedback SMC of thesis Chapter 4 on a transport's lon
 a pitch-attitude doublet (2 deg) then an airspeed step (10 ft/s), tracked through an LQR ideal
 model (§7.3.1), the controller at 60 Hz against JSBSim's 120 Hz.
 
-Measured with this static design (seed 0): in calm air both points fly with V tracked to
-0.08-0.10 ft/s RMS and 2-3 % of steps at a limit (without the engine state, channel
-longitudinal_att: 1.5 / 0.17 ft/s, 71 / 11 %, the throttle at its limits); in the light turbulence
-here both channels saturate nearly all the time (the airspeed loop's gain turns gusts into
-elevator or throttle demands beyond the limits).
+The design is tuned (:mod:`flightsmc.smc.static_tuning`) to the default requirements at the design point
+(:class:`~flightsmc.requirements.Requirements`). Without the engine state (channel ``longitudinal_att``) the
+throttle's lag is outside the design model and the airspeed loop rides the throttle's limits.
 
     python scenarios/b737_longitudinal.py --out out/b737_longitudinal [--duration 60] [--seed 0] [--spawn]
 """
@@ -22,6 +20,7 @@ elevator or throttle demands beyond the limits).
 import sys
 
 from flightsmc.flight.closed_loop import Command, Turbulence
+from flightsmc.requirements import Requirements
 from flightsmc.scenario import ScenarioSpec, scenario_main
 
 SPEC = ScenarioSpec(
@@ -34,7 +33,7 @@ SPEC = ScenarioSpec(
               Command("V", "step", 10.0, start_s=20.0)),
     tracked=("theta", "V"),
     turbulence=Turbulence(kind="dryden", severity=3, windspeed_20ft_fps=15.0),
-    design_options={"region": "re_max=-0.3,abs_max=3", "max_pole": 10.0},
+    requirements=Requirements(),
     duration_s=60.0,
     controller_hz=60.0,
 )

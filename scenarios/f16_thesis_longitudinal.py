@@ -8,8 +8,9 @@ Designed at M0.30/5000 ft (init3005) and flown at M0.30/5000 ft, M0.45/10000 ft 
 light Dryden turbulence: a pitch-rate doublet of 0.05 rad/s (2 s each way from 2 s) and an airspeed step
 of 10 ft/s at 15 s, followed through an LQR ideal model whose holding prefilter keeps the pitch-rate
 demand (the attitude integrates it) instead of the nearly singular D.C. gain that would ignore it.
-The observer design's K, K_s, A22s and injection gain are tuned for light turbulence
-(:mod:`flightsmc.smc.observer_tuning`); the controller runs at 60 Hz.
+The observer design's K, K_s, A22s and injection gain are tuned (:mod:`flightsmc.smc.observer_tuning`) to the
+default requirements at the design point (:class:`~flightsmc.requirements.Requirements`); the controller runs at
+60 Hz.
 
     python scenarios/f16_thesis_longitudinal.py --out out/f16_thesis_longitudinal [--duration 60] [--seed 0]
 """
@@ -17,6 +18,7 @@ The observer design's K, K_s, A22s and injection gain are tuned for light turbul
 import sys
 
 from flightsmc.flight.closed_loop import Command, Turbulence
+from flightsmc.requirements import Requirements
 from flightsmc.scenario import ScenarioSpec, scenario_main
 
 SPEC = ScenarioSpec(
@@ -29,6 +31,7 @@ SPEC = ScenarioSpec(
     tracked=("q", "V"),
     turbulence=Turbulence(kind="dryden", severity=3, windspeed_20ft_fps=15.0),
     method="auto",
+    requirements=Requirements(),
     duration_s=60.0,
     controller_hz=60.0,
 )

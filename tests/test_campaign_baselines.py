@@ -54,17 +54,17 @@ def test_a_scenarios_acceptable_rms_never_becomes_model_followings_shaping_scale
         assert options_for(method, opts)["output_scale"] == opts["output_scale"]
 
 
-def test_the_main_jobs_observer_boundary_layer_reaches_no_other_method():
-    # The main job gives the observer's delta and K_gamma (method_options): a static or compensator design's delta
-    # bounds another switching function, and K_gamma is the observer's alone. Before, the scenario flown with
-    # --method static (or a test designing it with method "auto") failed: "method 'static' takes no option(s)
-    # ['K_gamma']", and would have taken the observer's delta as its own boundary layer.
+def test_an_observer_option_given_by_a_scenario_reaches_no_other_method():
+    # A scenario may give the observer's delta and K_gamma (method_options): a static or compensator design's delta
+    # bounds another switching function, and K_gamma is the observer's alone. Before, such a scenario flown with
+    # --method static failed: "method 'static' takes no option(s) ['K_gamma']", and would have taken the observer's
+    # delta as its own boundary layer.
     from dataclasses import replace
 
     from flightsmc.catalogue import load_scenario
     from flightsmc.methods import method as method_entry
 
-    spec = load_scenario("f16_longitudinal").SPEC
+    spec = replace(load_scenario("f16_longitudinal").SPEC, method_options={"observer": {"delta": 30.0, "K_gamma": 0.3}})
     assert spec.options()["delta"] == spec.options("observer")["delta"] == 30.0 and spec.options()["K_gamma"] == 0.3
     for other in ("static", "compensator", "model_following", "lqg", "lqi"):
         opts = spec.options(other)

@@ -30,12 +30,9 @@ def _mean_ratios(spec, smc, lqg):
             for o in spec.tracked}
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "since the flight tunings' search became the same on any machine (flightsmc.search), the static design flies "
-    "M0.45/10000 ft with the throttle rate-limited on 12.1 % of the steps (bound 10 %) and theta RMS 12.0 mrad "
-    "against the LQG's 6.5 (M0.60: 3.0 / 3.7); mean ratios theta 1.33, V 0.93, measured on a 2-core AMD EPYC. "
-    "Its tuning is open work"))
 def test_b737_longitudinal_flies_inside_the_limits_and_tracks_like_the_lqg(tmp_path):
+    # Measured (2-core AMD EPYC, seeds 0-1): throttle rate-limited on 8.2 / 1.9 % of the steps, theta RMS 1.2 / 0.7
+    # mrad against the LQG's 1.7 / 1.0, V 4.87 / 3.11 ft/s against 4.63 / 2.97 (tuned from the default requirements).
     spec, smc, lqg = _pair("b737_longitudinal", tmp_path)
     for row in smc:
         assert_stable_inside_limits(row)

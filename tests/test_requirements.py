@@ -139,7 +139,7 @@ def test_a_scenario_declares_requirements_and_holds_every_method_to_them():
     own_budget = method("observer").make_options({})
     assert lqi["tuning_points"] == req.flight_points and lqi["tuning_evals"] == own_budget.tuning_evals
     assert lqi["tuning_restarts"] == own_budget.tuning_restarts
-    assert not {"delta", "K_gamma", "integral"} & set(lqi)
+    assert not {"delta", "K_gamma"} & set(lqi) and lqi["integral"] == "theta,V"  # what the scenario tracks
     # Declared by requirements alone: the scenario chooses the structure (integral outputs), never a tuned number.
     assert set(spec.design_options) == {"integral"} and not spec.method_options
 
@@ -195,8 +195,8 @@ def test_a_thesis_design_misses_its_hard_requirements_only_where_the_baseline_do
 
 
 #: Shipped scenarios whose design is below its hard requirements, with the figures (measured on a 2-core EPYC).
-BELOW = {"b737_longitudinal": "its static design has 2.8 dB / 18 deg of throttle disk margin (2.6 dB / 17 deg all "
-                              "inputs at once) and holds throttle effectiveness only in [0, 1.39]",
+BELOW = {"b737_longitudinal": "its static design, tuned to the default requirements, has 40.1 deg of throttle disk "
+                              "phase margin (40.0 deg all inputs at once) against 45",
          "ah1s_model_following": "the loop-shaping design of Chapter 7, made at hover, is not verified at a rate yet: "
                                  "it has no requirement table"}
 
