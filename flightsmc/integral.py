@@ -121,15 +121,19 @@ def check_integral_outputs(triple: DesignTriple, outputs: Sequence[str]) -> tupl
 
 def default_integral_outputs(triple: DesignTriple) -> tuple[str, ...]:
     """The outputs integrated when none are named: the triple's ``operating_point["tracked"]`` if it
-    says, else the outputs in the triple's order whose integrals the inputs can hold together
-    (each kept when it raises rank [[A, B], [C_z, 0]]), at most m: for the f16 ``longitudinal_att``
-    channel (q, V, theta) that is (V, theta), q being the rate of theta."""
+    says, else the outputs whose integrals the inputs can hold together (each kept when it raises
+    rank [[A, B], [C_z, 0]]), at most m, angular rates after the other outputs: for the f16
+    ``longitudinal_att`` channel (q, V, theta) that is (V, theta), q being the rate of theta, and for a
+    ``lateral_full`` channel (p, beta, r, phi) it is (beta, phi), not p, whose integral is nearly the bank
+    angle itself (phi' = p + r tan(theta): the rank test alone accepts it, and the integrator mode beside phi
+    barely moves)."""
     said = triple.operating_point.get("tracked")
     if said:
         return check_integral_outputs(triple, parse_outputs(said))
     chosen: list[int] = []
     n, m = triple.n, triple.m
-    for i in range(triple.p):
+    rates = {i for i, o in enumerate(triple.outputs) if triple.units.get(o, "") in ("rad/s", "deg/s")}
+    for i in sorted(range(triple.p), key=lambda i: i in rates):
         if len(chosen) == m:
             break
         rows = [*chosen, i]

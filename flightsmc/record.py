@@ -143,6 +143,8 @@ class RunRecord:
         Rate limit of each input [input unit/s]; drawn as ±limit lines on the input's rate plot.
     acceptable_rms : mapping of output name to float
         The requirement's acceptable RMS of each output (design units); drawn as a ± band on its error plot.
+    loop_page : (H, W, 3) uint8 ndarray or None
+        The design's loop page (:func:`flightsmc.loop_page.loop_page`), shown on a tab of its own.
     """
 
     t: np.ndarray
@@ -166,6 +168,7 @@ class RunRecord:
     commands: Mapping[str, np.ndarray] = field(default_factory=dict)
     rate_limits: Mapping[str, float] = field(default_factory=dict)
     acceptable_rms: Mapping[str, float] = field(default_factory=dict)
+    loop_page: np.ndarray | None = None
 
 
 def display_unit(unit: str | None) -> tuple[str, float]:
@@ -243,6 +246,8 @@ class Layout:
         leaves room above the data for the legend.
     body_scale : float
         The aircraft is drawn this many times its true size.
+    loop : bool
+        Whether there is a loop page.
     """
 
     outputs: tuple[tuple[str, str], ...]
@@ -252,6 +257,7 @@ class Layout:
     world: bool = False
     plots: Mapping[str, tuple[float, float, int]] = field(default_factory=dict)
     body_scale: float = 1.0
+    loop: bool = False
 
     def to_json(self) -> str:
         return json.dumps(asdict(self))
@@ -262,7 +268,7 @@ class Layout:
         return cls(outputs=tuple((n, u) for n, u in d["outputs"]), inputs=tuple(d["inputs"]), n_s=int(d["n_s"]),
                    flight=tuple(d["flight"]), world=bool(d["world"]),
                    plots={k: (float(v[0]), float(v[1]), int(v[2])) for k, v in d["plots"].items()},
-                   body_scale=float(d.get("body_scale", 1.0)))
+                   body_scale=float(d.get("body_scale", 1.0)), loop=bool(d.get("loop", False)))
 
 
 def merge_layouts(layouts: Iterable[Layout]) -> Layout:
@@ -284,7 +290,8 @@ def merge_layouts(layouts: Iterable[Layout]) -> Layout:
     return Layout(outputs=tuple(outputs.items()), inputs=tuple(inputs),
                   n_s=max((lay.n_s for lay in layouts), default=0),
                   flight=tuple(flight), world=any(lay.world for lay in layouts), plots=plots,
-                  body_scale=max((lay.body_scale for lay in layouts), default=1.0))
+                  body_scale=max((lay.body_scale for lay in layouts), default=1.0),
+                  loop=any(lay.loop for lay in layouts))
 
 
 def data_range(arrays: Iterable[Any], series: int) -> tuple[float, float, int]:
@@ -357,6 +364,17 @@ def _band(record: RunRecord, name: str) -> float | None:
     return float(value) * display_unit(record.units.get(name))[1]
 
 
+def png_bytes(image: np.ndarray) -> bytes:
+    """An (H, W, 3) uint8 RGB image as PNG bytes (a recording keeps pictures compressed)."""
+    import io
+
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(np.ascontiguousarray(image, dtype=np.uint8)).save(buf, format="PNG")
+    return buf.getvalue()
+
+
 def _body_scale(position_ft: np.ndarray | None) -> float:
     """Drawn size of a 50 ft aircraft: true size, or larger so that it is 1/25 of the flown path."""
     if position_ft is None or len(position_ft) == 0:
@@ -402,7 +420,7 @@ def layout_of(record: RunRecord) -> Layout:
     world = record.position_ft is not None and record.quaternion_xyzw is not None
     return Layout(outputs=tuple(sc.units.items()), inputs=tuple(record.inputs), n_s=sc.s.shape[1],
                   flight=tuple(sc.flight), world=world, plots=plots,
-                  body_scale=_body_scale(record.position_ft) if world else 1.0)
+                  body_scale=_body_scale(record.position_ft) if world else 1.0, loop=record.loop_page is not None)
 
 
 #: ‖s‖/δ plots show at most this much of the reaching phase (the data above it is recorded, only cut off the axis).
@@ -483,6 +501,8 @@ def layout_blueprint(layout: Layout, *, tab: int = 0) -> rrb.Blueprint:
     if layout.flight:
         views = [time_series_view(f"/flight/{key}", "{} [{}]".format(*_flight_label(key))) for key in layout.flight]
         tabs.append(rrb.Vertical(*_rows(views, 3), name="flight data"))
+    if layout.loop:
+        tabs.append(rrb.Spatial2DView(origin="/loop", name="loop: Bode, Nichols, poles"))
     events = rrb.TextLogView(origin="/events", name="events", columns=rrb.TextLogColumns(
         timeline_columns=[rrb.encodings.TimelineColumn("sim_time")],
         text_log_columns=[rrb.encodings.TextLogColumn(kind, visible=kind != "EntityPath")
@@ -797,6 +817,8 @@ def _log_record(rec: rr.RecordingStream, record: RunRecord, layout: Layout) -> N
         send_series(rec, f"flight/{key}", t, series)
     if layout.world:
         _log_world(rec, record, t, layout.body_scale)
+    if record.loop_page is not None:
+        rec.log("loop/page", rr.EncodedImage(contents=png_bytes(record.loop_page), media_type="image/png"), static=True)
     if sliding:
         events = [*record.events, *boundary_layer_events(t, np.linalg.norm(sc.s, axis=1), record.delta)]
     else:

@@ -26,6 +26,7 @@ from .errors import DesignError, FlightSmcError, SimulationError
 from .flight.closed_loop import Command, FlightConfig, FlightRun, Turbulence, check_flown_rate, fly
 from .flight.config import MAX_SEED
 from .formatting import format_complex
+from .loop_page import loop_page
 from .record import write_recording
 from .requirements import Requirements, acceptable_rms_of, design_unmet, predicted_unmet
 from .safe_io import cli_number, controller_frames, strict_float, write_json
@@ -106,8 +107,7 @@ class ScenarioSpec:
         <flightsmc.requirements.Requirements.tuning_options>`), another those it takes (:func:`options_for`); and
         ``method_options[method]``. A baseline (lqg, lqi) of a scenario that states requirements is flight-tuned
         for them (:mod:`flightsmc.baseline_tuning`) with the scenario's plant set and the same budget as its own
-        method's tuning; an LQI baseline integrates the tracked outputs (its default, by rank alone, can pick an
-        output whose integral another output already is: p beside phi)."""
+        method's tuning."""
         from .methods import method as method_entry
 
         name = self.method if method is None else method
@@ -120,8 +120,6 @@ class ScenarioSpec:
             base |= stated | {"flight_tuning": True,
                               "tuning_evals": int(getattr(own, "tuning_evals", 1500)),
                               "tuning_restarts": int(self.design_options.get("tuning_restarts", 0))}
-        if name == "lqi" and name != self.method and self.tracked:
-            base["integral"] = ",".join(self.tracked)  # a baseline integrates what the scenario tracks
         return base | dict(self.method_options.get(name, {}))
 
 
@@ -285,6 +283,9 @@ def fly_points(design: SMCDesign, ac: Any, trims: Sequence[Any], base: FlightCon
     else:
         raise SimulationError(f"controller must be 'python' or 'jsbsim-xml', got {controller!r}")
     rows = []
+    at = design.triple.operating_point.get("flight_point", "its design point")
+    page = loop_page(design, design.controller_hz if base.controller_hz is None else base.controller_hz,
+                     title=f"{name} · {design.method} · designed at {at}: the loop at the plant input")
     for i, tp in enumerate(trims):
         run_seed = seed + i
         turb = None if base.turbulence is None else replace(base.turbulence, seed=run_seed)
@@ -300,7 +301,8 @@ def fly_points(design: SMCDesign, ac: Any, trims: Sequence[Any], base: FlightCon
                 "unmet_requirements": "; ".join(design_unmet(design)) or None, "other_axes": axes_note}
         where = "" if controller == "python" else f" · {controller}"
         title = f"{name} · {ac.name} · {design.method}{where} · {tp.flight_point.label}"
-        rrd = write_recording(out / f"{stem}.rrd", run.record(title, info, acceptable_rms=acceptable_rms_of(design)),
+        record = run.record(title, info, acceptable_rms=acceptable_rms_of(design), loop_page=page)
+        rrd = write_recording(out / f"{stem}.rrd", record,
                               recording_id=f"{name}-{design.method}-{controller}-{stem}-seed{run_seed}")
         metrics = dict(run.metrics) | {"flight_point": tp.flight_point.label, "design_point": design_point,
                                        "method": design.method, "seed": run_seed, "wall_time_s": wall,

@@ -10,10 +10,9 @@ through an LQR ideal model, with the controller at 60 Hz. The (p, beta) channel 
 right-half-plane zero near +0.004 (see ``flightsmc analyze``): measuring r and phi as well
 removes it, so the static design applies.
 
-The surface gain and one reaching rate per channel are tuned (:mod:`flightsmc.smc.static_tuning`) to the default
-requirements at the design point (:class:`~flightsmc.requirements.Requirements`: acceptable RMS a quarter of each
-output's typical command in light turbulence, 3σ excursions inside the headroom and 2σ rates inside the limits in
-light and moderate turbulence, 6 dB / 45° at the plant input, effectiveness 0.5-1.5).
+The surface gain and one reaching rate per channel are tuned for light turbulence
+(:mod:`flightsmc.smc.static_tuning`), and the boundary layer δ is three times the predicted RMS of ‖s‖ in
+it, so that turbulence stays in the linear region of the switching term (§2.3.5).
 
     python scenarios/f16_lateral.py --out out/f16_lateral [--duration 60] [--seed 0] [--spawn]
 """
@@ -21,7 +20,6 @@ light and moderate turbulence, 6 dB / 45° at the plant input, effectiveness 0.5
 import sys
 
 from flightsmc.flight.closed_loop import Command, Turbulence
-from flightsmc.requirements import Requirements
 from flightsmc.scenario import ScenarioSpec, scenario_main
 
 SPEC = ScenarioSpec(
@@ -33,7 +31,7 @@ SPEC = ScenarioSpec(
     commands=(Command("phi", "doublet", 0.2, start_s=2.0, width_s=4.0),),
     tracked=("phi", "beta"),
     turbulence=Turbulence(kind="dryden", severity=3, windspeed_20ft_fps=15.0),
-    requirements=Requirements(),
+    design_options={"region": "re_max=-1,abs_max=10"},
     duration_s=60.0,
     controller_hz=60.0,
 )

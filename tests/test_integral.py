@@ -48,6 +48,21 @@ def test_default_integrals_skip_a_rate_beside_its_angle(f16):
     assert default_integral_outputs(dataclasses.replace(f16, operating_point={"tracked": "theta"})) == ("theta",)
 
 
+@pytest.mark.jsbsim
+def test_default_integrals_of_a_lateral_channel_are_the_angles_and_the_lqi_on_them_decays():
+    """On lateral_full (p, beta, r, phi) the rank test alone accepts p, whose integral is nearly phi (phi' = p +
+    r tan(theta)); the default integrates beta and phi, and the flight-tuned LQI on them finds a loop decaying at its
+    least decay rate (on (p, beta) it found none at 0.02 1/s)."""
+    from flightsmc.flight.linearise import linearise
+    from flightsmc.flight.trim import trim
+    from flightsmc.methods import design
+
+    lat = linearise(trim("c172x", "vc_kts=100,alt_ft=3000"), "lateral_full")
+    assert lat.outputs == ("p", "beta", "r", "phi") and default_integral_outputs(lat) == ("beta", "phi")
+    d = design(lat, "lqi", controller_hz=120.0, flight_tuning=True, tuning_evals=300)
+    assert d.info["integral"] == ["beta", "phi"] and d.info["sampled"]["decay_rate"] >= 0.02
+
+
 @pytest.mark.parametrize("outputs, match", [
     (("Vt",), r"integral action on \['Vt'\]: not outputs of the triple; its outputs are \['q', 'V', 'theta'\]"),
     (("alpha",), r"\['alpha'\]: states, not outputs"),

@@ -490,3 +490,15 @@ def test_a_designs_acceptable_rms_is_what_its_requirements_state():
     got = acceptable_rms_of(SimpleNamespace(triple=triple, info={"requirements_stated": stated}))
     assert got == {"theta": 0.005, "V": 1.2, "q": Requirements().acceptable(triple)["q"]}
     assert acceptable_rms_of(SimpleNamespace(triple=triple, info={})) == {}
+
+
+def test_a_loop_page_is_recorded_as_a_picture_on_a_tab_of_its_own(tmp_path):
+    from dataclasses import replace
+
+    page = np.zeros((40, 60, 3), np.uint8)
+    page[:, :30] = 255
+    path = write_recording(tmp_path / "loop.rrd", replace(synthetic(), loop_page=page))
+    assert "/loop/page" in entity_paths(path)
+    lay = read_layout(path)
+    assert lay.loop and merge_layouts([lay, layout_of(synthetic())]).loop
+    assert not layout_of(synthetic()).loop

@@ -139,7 +139,7 @@ def test_a_scenario_declares_requirements_and_holds_every_method_to_them():
     own_budget = method("observer").make_options({})
     assert lqi["tuning_points"] == req.flight_points and lqi["tuning_evals"] == own_budget.tuning_evals
     assert lqi["tuning_restarts"] == own_budget.tuning_restarts
-    assert not {"delta", "K_gamma"} & set(lqi) and lqi["integral"] == "theta,V"  # what the scenario tracks
+    assert not {"delta", "K_gamma", "integral"} & set(lqi)
     # Declared by requirements alone: the scenario chooses the structure (integral outputs), never a tuned number.
     assert set(spec.design_options) == {"integral"} and not spec.method_options
 

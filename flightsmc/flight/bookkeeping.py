@@ -89,10 +89,11 @@ class FlightRun:
         return self.end_reason == "completed"
 
     def record(self, title: str, properties: Mapping[str, Any] | None = None, *,
-               acceptable_rms: Mapping[str, float] | None = None) -> RunRecord:
+               acceptable_rms: Mapping[str, float] | None = None, loop_page: np.ndarray | None = None) -> RunRecord:
         """The Rerun record of this run (see :mod:`flightsmc.record`), named ``title``; ``properties``
-        (aircraft, channel, design point, method, seed ...) are recorded with the flight point, and
-        ``acceptable_rms`` (per output, design units) is drawn as a band on the error plots."""
+        (aircraft, channel, design point, method, seed ...) are recorded with the flight point,
+        ``acceptable_rms`` (per output, design units) is drawn as a band on the error plots and ``loop_page``
+        (:func:`flightsmc.loop_page.loop_page`) is shown on a tab of its own."""
         flags = {"position_limited": self.position_limited, "rate_limited": self.rate_limited}
         return RunRecord(
             t=self.t,
@@ -105,6 +106,7 @@ class FlightRun:
             units=self.units, metrics=self.metrics, commands=self.commands, rate_limits=self.rate_limits,
             properties={"flight_point": self.flight_point, **(properties or {})},
             acceptable_rms={o: float(v) for o, v in (acceptable_rms or {}).items() if o in self.outputs},
+            loop_page=loop_page,
             **{key: {} if f is None else {n: f[:, i] for i, n in enumerate(self.inputs)} for key, f in flags.items()},
         )
 
