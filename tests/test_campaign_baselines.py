@@ -226,7 +226,7 @@ def test_summary_pictures_are_matplotlib_pngs_that_show_the_values(tmp_path):
     summary = cp.write_summary(tmp_path, rows)
     assert sorted(summary["plots"]) == sorted(
         [f"envelope_{c}_{m}.png" for c in ("lqg", "smc") for m in ("tracking_error", "saturation")]
-        + ["montecarlo_tracking_error.png", "montecarlo_saturation.png"])
+        + ["montecarlo_tracking_error.png", "montecarlo_saturation.png", "paired_tracking_error.png"])
     worst = {(t["controller"], t["flight_point"]): t["worst_tracking_error"] for t in summary["table"]}
     lo, hi = min(worst.values()), max(worst.values())
     for c in ("lqg", "smc"):
@@ -239,6 +239,31 @@ def test_summary_pictures_are_matplotlib_pngs_that_show_the_values(tmp_path):
         pixels = _image(tmp_path / name, MONTECARLO_SIZE_PX)
         for j in range(2):  # both controllers' runs are drawn, in their own colours
             assert _count(pixels, colormaps["tab10"](j)) > 20, (name, j)
+    pixels = _image(tmp_path / "paired_tracking_error.png", MONTECARLO_SIZE_PX)
+    assert _count(pixels, colormaps["tab10"](0)) > 20  # the one pair's differences
+
+
+def test_paired_differences_are_per_draw_and_say_who_is_better(tmp_path):
+    """smc - lqg on the same draw: (0.2 + 0.01 cg) - (0.3 + 0.03 cg) = -0.1 - 0.02 cg, at both points; a draw on
+    which one diverged is left out of the pair and counted."""
+    rows = _rows()
+    rows[-2]["stable"] = False  # the smc diverges at the second point on the last draw
+    summary = cp.write_summary(tmp_path, rows)
+    cgs = [r["inputs"]["cg_shift_in"] for r in rows if r["controller"] == "smc" and r["flight_point"] == POINTS[0]]
+    want = [-0.1 - 0.02 * cg for cg in cgs]
+    paired = {(e["flight_point"], e["pair"]): e for e in summary["paired"]}
+    first, second = paired[(POINTS[0], "smc - lqg")], paired[(POINTS[1], "smc - lqg")]
+    assert first["n"] == 10 and first["diverged"] == 0
+    assert first["median_difference"] == pytest.approx(float(np.median(want)), abs=1e-12)
+    assert first["first_better_share"] == pytest.approx(np.mean(np.array(want) < 0))
+    assert second["n"] == 9 and second["diverged"] == 1
+    assert "paired_tracking_error.png" in summary["plots"]
+    text = (tmp_path / "summary.txt").read_text()  # every difference is below 0 (cg in [-3, 3]): smc on every draw
+    assert f"smc - lqg at {POINTS[0]}: median tracking-error difference {np.median(want):.4g}, smc lower on 100 % of " \
+           "10 draws" in text
+    assert "smc lower on 100 % of 9 draws (1 with a diverged run left out)" in text
+    (tmp_path / "one").mkdir()
+    assert "paired" not in cp.write_summary(tmp_path / "one", [r for r in rows if r["controller"] == "smc"])
 
 
 def test_campaign_recording_holds_one_sample_per_run_per_controller(tmp_path):
@@ -251,7 +276,17 @@ def test_campaign_recording_holds_one_sample_per_run_per_controller(tmp_path):
     assert summary["recording"] == "campaign.rrd" and read_properties(path)["name"].startswith(tmp_path.name)
     pts = read_points(path)
     metrics = ("tracking_error", "tracking_rms.theta", "saturation_fraction", "stable")
-    assert set(pts) == {f"/metrics/{m}/{c}" for m in metrics for c in ("smc", "lqg")}
+    assert set(pts) == {f"/metrics/{m}/{c}" for m in metrics for c in ("smc", "lqg")} | {
+        "/metrics/paired_tracking_error/smc_minus_lqg"}
+    # Paired on the draw: smc - lqg = -0.1 - 0.02 cg at either point, one per draw and point both flew and finished;
+    # the cg axis is the timeline's index, in steps of 0.01 in (an error of 0.02 x 0.005 at most).
+    d = pts["/metrics/paired_tracking_error/smc_minus_lqg"]
+    ok = {(r["controller"], r["draw"], r["flight_point"]): r["metrics"]["tracking_error"]
+          for r in rows if r["status"] == "ok" and r["stable"]}
+    want = [e - ok[("lqg", k, p)] for (c, k, p), e in ok.items() if c == "smc" and ("lqg", k, p) in ok]
+    assert len(want) == 18 and sorted(d["values"]) == pytest.approx(sorted(want), abs=1e-12)
+    cg = np.array(d["cg_shift_in (x0.01)"]) * 0.01
+    np.testing.assert_allclose(d["values"], -0.1 - 0.02 * cg, atol=1.1e-4)
     flown = {c: [r for r in rows if r["controller"] == c and r["status"] == "ok"] for c in ("smc", "lqg")}
     for c, runs in flown.items():
         stable = [r for r in runs if r["stable"]]

@@ -108,8 +108,9 @@ def envelope_png(path: str | Path, cells: Sequence[tuple[Any, float]], lo: float
 
 
 def montecarlo_png(path: str | Path, values: Mapping[str, Mapping[str, Sequence[float]]], *, title: str,
-                   label: str) -> Path:
-    """Write the Monte Carlo spread of one metric: per flight point, one box and the runs per controller.
+                   label: str, zero_line: bool = False) -> Path:
+    """Write the Monte Carlo spread of one metric: per flight point, one box and the runs per controller (or per
+    pair of controllers, for paired differences), with the number of runs under each box.
 
     Parameters
     ----------
@@ -118,6 +119,8 @@ def montecarlo_png(path: str | Path, values: Mapping[str, Mapping[str, Sequence[
         the plot, not drawn).
     title, label : str
         Picture title; the metric's name and unit on the y axis.
+    zero_line : bool
+        Draw y = 0 (a difference's even line).
     """
 
     fig = _figure(MONTECARLO_SIZE_PX)
@@ -142,16 +145,22 @@ def montecarlo_png(path: str | Path, values: Mapping[str, Mapping[str, Sequence[
                 ax.plot(x + rng.uniform(-0.25, 0.25, finite.size) * width, finite, ".", color=colours(j), ms=3,
                         label=None if c in labelled else c)
                 labelled.add(c)
+            if v.size:
+                ax.annotate(f"n={finite.size}", (x, 0.0), xycoords=("data", "axes fraction"), xytext=(0, 3),
+                            textcoords="offset points", ha="center", va="bottom", fontsize=9, color=colours(j))
             if finite.size < v.size:
                 ax.annotate(f"{v.size - finite.size} diverged", (x, 1.0), xycoords=("data", "axes fraction"),
                             ha="center", va="bottom", fontsize=8, color=colours(j))
+    if zero_line:
+        ax.axhline(0.0, color="#444444", linewidth=1.0)
     ax.set_xticks(range(len(points)))
-    ax.set_xticklabels(points, fontsize=8)
+    ax.set_xticklabels(points, fontsize=10)
+    ax.tick_params(axis="y", labelsize=10)
     ax.set_xlim(-0.6, len(points) - 0.4)
     ax.set_ylabel(label)
     ax.set_title(title, fontsize=10, pad=14)
     ax.grid(axis="y", alpha=0.3)
     if labelled:
-        ax.legend(loc="upper right", fontsize=8, markerscale=3)
+        ax.legend(loc="upper right", fontsize=9, markerscale=3)
     fig.tight_layout()
     return _save_png(fig, path)

@@ -27,7 +27,8 @@ from ..safe_io import atomic_write, read_json, to_jsonable, write_json
 from .definition import Campaign
 from .figures import envelope_png, montecarlo_png
 
-__all__ = ["summarise", "compare", "format_summary", "write_summary", "RECORDING", "MAX_RECORDED_RUNS"]
+__all__ = ["summarise", "compare", "format_summary", "write_summary", "paired_differences", "paired_summary",
+           "RECORDING", "MAX_RECORDED_RUNS"]
 
 #: The Rerun recording of the per-run metrics, beside the results.
 RECORDING = "campaign.rrd"
@@ -57,6 +58,7 @@ class _Group:
     errs: list[float] = field(default_factory=list)
     sat: list[float] = field(default_factory=list)
     per_out: dict[str, float] = field(default_factory=dict)
+    by_draw: dict[int, float] = field(default_factory=dict)  # tracking error per draw (inf: diverged)
 
 
 @dataclass
@@ -91,6 +93,8 @@ def _collect(rows: Iterable[Mapping[str, Any]], *, record: bool = False) -> _Col
         metrics = r.get("metrics", {})
         stable = bool(r.get("stable"))
         g.errs.append(metrics.get("tracking_error", math.inf) if stable else math.inf)
+        if isinstance(r.get("draw"), int):
+            g.by_draw[r["draw"]] = g.errs[-1]
         if "saturation_fraction" in metrics:
             g.sat.append(metrics["saturation_fraction"])
         if stable:
@@ -109,7 +113,7 @@ def _collect(rows: Iterable[Mapping[str, Any]], *, record: bool = False) -> _Col
         drawn = _flat_inputs(r.get("inputs", {}))
         col.drawn.update(dict.fromkeys(drawn))
         col.recorded.append({"controller": r.get("controller", ""), "run_id": r.get("run_id"), "draw": r.get("draw"),
-                             **drawn, **scored, "stable": float(stable),
+                             "flight_point": r.get("flight_point", ""), **drawn, **scored, "stable": float(stable),
                              **({"saturation_fraction": metrics["saturation_fraction"]}
                                 if "saturation_fraction" in metrics else {})})
     return col
@@ -137,6 +141,41 @@ def summarise(rows: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
 
 #: What the controllers are compared by, side by side.
 _SIDE_BY_SIDE = ("worst_tracking_error", "median_tracking_error", "success_rate", "worst_saturation")
+
+
+def paired_differences(groups: Mapping[tuple[str, str], _Group]) -> dict[str, dict[str, list[float]]]:
+    """Per flight point, ``{"A - B": [tracking error of A - that of B, per draw both flew]}`` for the first
+    controller A against each other B: the same draw (mass, CG, lags, effectiveness, turbulence seed) flown by
+    both, so the spread of the difference is the controllers', not the draws'. A draw that either diverged on is
+    left out (counted by :func:`paired_summary`)."""
+    ctrls = list(dict.fromkeys(c for c, _ in groups))
+    out: dict[str, dict[str, list[float]]] = {}
+    if len(ctrls) < 2:
+        return out
+    for point in dict.fromkeys(p for _, p in groups):
+        a = groups.get((ctrls[0], point))
+        for other in ctrls[1:]:
+            b = groups.get((other, point))
+            if a is None or b is None:
+                continue
+            both = sorted(set(a.by_draw) & set(b.by_draw))
+            out.setdefault(point, {})[f"{ctrls[0]} - {other}"] = [a.by_draw[d] - b.by_draw[d] for d in both]
+    return out
+
+
+def paired_summary(paired: Mapping[str, Mapping[str, Sequence[float]]]) -> list[dict[str, Any]]:
+    """Per flight point and pair: ``n`` draws flown by both and finite, ``diverged`` (either diverged), the median
+    difference and the share of draws on which the first controller's error was lower."""
+    out = []
+    for point, pairs in paired.items():
+        for pair, diffs in pairs.items():
+            d = np.asarray(diffs, dtype=float)
+            finite = d[np.isfinite(d)]
+            out.append({"flight_point": point, "pair": pair, "n": int(finite.size),
+                        "diverged": int(d.size - finite.size),
+                        "median_difference": float(np.median(finite)) if finite.size else None,
+                        "first_better_share": float(np.mean(finite < 0.0)) if finite.size else None})
+    return out
 
 
 def _rank(t: Mapping[str, Any], key: str) -> tuple[float, float]:
@@ -270,6 +309,29 @@ def _unit(key: str, outputs: Mapping[str, str]) -> str:
     return "-"
 
 
+def _paired_rows(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Rows of the paired series ``<A>_minus_<B>`` (the first controller against each other one): per draw and
+    flight point both flew, the difference of their tracking errors (``paired_tracking_error``; not finite when
+    either diverged, so off the plot) at that draw's quantities."""
+    ctrls = list(dict.fromkeys(str(r["controller"]) for r in rows))
+    by: dict[tuple[Any, Any], dict[str, Mapping[str, Any]]] = {}
+    for r in rows:
+        if isinstance(r.get("draw"), int):
+            by.setdefault((r["draw"], r.get("flight_point")), {})[str(r["controller"])] = r
+    out = []
+    for runs in by.values():
+        a = runs.get(ctrls[0])
+        for other in ctrls[1:]:
+            b = runs.get(other)
+            if a is None or b is None or "tracking_error" not in a or "tracking_error" not in b:
+                continue
+            scores = ("controller", "run_id", "stable", "saturation_fraction", "tracking_error")
+            quantities = {k: v for k, v in a.items() if k not in scores and not k.startswith("tracking_rms.")}
+            out.append(quantities | {"controller": f"{ctrls[0]}_minus_{other}",
+                                     "paired_tracking_error": a["tracking_error"] - b["tracking_error"]})
+    return out
+
+
 def _write_recording(out: Path, col: _Collected, name: str, aircraft: str | None) -> str | None:
     """Write ``campaign.rrd`` (the per-run metrics against the drawn quantities); its file name, or
     ``None`` when no run has metrics."""
@@ -282,7 +344,9 @@ def _write_recording(out: Path, col: _Collected, name: str, aircraft: str | None
     if not quantities:  # nothing drawn varies (no uncertainty): the runs against their draw (or run) index
         quantities = ["draw" if all(isinstance(r.get("draw"), int) for r in rows) else "run_id"]
     rms = sorted({k for r in rows for k in r if k.startswith("tracking_rms.")})
-    metrics = ["tracking_error", *rms, "saturation_fraction", "stable"]
+    paired = _paired_rows(rows)
+    metrics = ["tracking_error", *rms, "saturation_fraction", "stable", *(["paired_tracking_error"] if paired else [])]
+    rows = [*rows, *paired]
     outputs = _output_units(aircraft)
     units = {k: _unit(k, outputs) for k in [*quantities, *metrics]}
     title = f"{name}: per-run metrics against the drawn quantities"
@@ -313,6 +377,14 @@ def write_summary(out: str | Path, rows: Mapping[int, Mapping[str, Any]] | Itera
     aircraft = campaign.aircraft if campaign is not None else (definition.get("aircraft") if isinstance(
         definition, Mapping) else None)
     text = format_summary(table, reference=reference)
+    paired = paired_differences(col.groups)
+    for e in paired_summary(paired):
+        if e["n"]:
+            first = e["pair"].split(" - ")[0]
+            text += (f"paired on the draw, {e['pair']} at {e['flight_point']}: median tracking-error difference "
+                     f"{e['median_difference']:.4g}, {first} lower on {100 * e['first_better_share']:.0f} % of "
+                     f"{e['n']} draws" + (f" ({e['diverged']} with a diverged run left out)" if e["diverged"] else "")
+                     + "\n")
     if col.unrecorded:
         text += (f"{RECORDING} holds the first {MAX_RECORDED_RUNS} runs with metrics; {col.unrecorded} more are "
                  "in the results only\n")
@@ -335,11 +407,20 @@ def write_summary(out: str | Path, rows: Mapping[int, Mapping[str, Any]] | Itera
             values.setdefault(p, {})[c] = getattr(g, attr)
         values = {p: values[p] for p in dict.fromkeys(t["flight_point"] for t in table)}
         path = montecarlo_png(out / f"montecarlo_{label}.png", values, title=f"{name}: {label} over the draws",
-                              label=f"{label} [{unit}]")
+                              label=f"{label} [{unit}] (lower is better)")
+        pngs.append(path.name)
+    if paired:
+        pair = next(iter(next(iter(paired.values()))))
+        first = pair.split(" - ")[0]
+        path = montecarlo_png(out / "paired_tracking_error.png", paired,
+                              title=f"{name}: tracking error difference on the same draw ({pair})",
+                              label=f"{pair} tracking error [-] (below 0: {first} better)", zero_line=True)
         pngs.append(path.name)
     recording = _write_recording(out, col, name, aircraft)
     summary = {"campaign": campaign.name if campaign else None, "reference": reference, "table": to_jsonable(table),
                "plots": pngs, "recording": recording}
+    if paired:
+        summary["paired"] = to_jsonable(paired_summary(paired))
     comparison = compare(table)
     if comparison:
         summary["comparison"] = to_jsonable(comparison)
