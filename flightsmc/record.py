@@ -513,12 +513,14 @@ def layout_blueprint(layout: Layout, *, tab: int = 0) -> rrb.Blueprint:
         scale = " (aircraft enlarged)" if layout.body_scale > 1 else ""
         view3d = rrb.Spatial3DView(
             origin="/world/aircraft", contents=["/world/**"], name=f"3D: NED, follows the aircraft{scale}",
+            line_grid=False,  # the view's own grid rides with its origin, the aircraft: /world/ground stays put
             eye_controls=rrb.EyeControls3D(position=_eye(layout.body_scale), look_target=[0.0, 0.0, 0.0],
                                            eye_up=[0.0, 0.0, -1.0]))
         main = rrb.Horizontal(left, rrb.Vertical(view3d, run, events, row_shares=[5, 1.4, 3.6]), column_shares=[3, 2])
     else:
         main = rrb.Vertical(left, rrb.Horizontal(run, events, column_shares=[1, 2]), row_shares=[4, 1])
-    return rrb.Blueprint(main, rrb.TimePanel(state="collapsed"), collapse_panels=True)
+    # Following: the viewer opens at the run's end, the whole path flown and the aircraft where it ended.
+    return rrb.Blueprint(main, rrb.TimePanel(state="collapsed", play_state="following"), collapse_panels=True)
 
 
 def _eye(body_scale: float) -> list[float]:
@@ -663,6 +665,20 @@ def aircraft_mesh(length_ft: float) -> tuple[np.ndarray, np.ndarray]:
     return vertices, colors
 
 
+def ground_grid(pos: np.ndarray, length: float) -> list[np.ndarray]:
+    """Lines of a level grid fixed in the world (NED, ft) under the path ``pos``: a round spacing of about a tenth
+    of the horizontal extent (at least the drawn ``length``), five drawn lengths below the lowest point flown."""
+    lo, hi = pos[:, :2].min(axis=0), pos[:, :2].max(axis=0)
+    raw = max(float(np.max(hi - lo)) / 10.0, length)
+    step = 10.0 ** math.floor(math.log10(raw))
+    step *= next(k for k in (1.0, 2.0, 5.0, 10.0) if k * step >= raw)
+    lo, hi = np.floor(lo / step - 1) * step, np.ceil(hi / step + 1) * step
+    down = float(pos[:, 2].max()) + 5.0 * length
+    xs, ys = np.arange(lo[0], hi[0] + step / 2, step), np.arange(lo[1], hi[1] + step / 2, step)
+    return ([np.array([[x, ys[0], down], [x, ys[-1], down]]) for x in xs]
+            + [np.array([[xs[0], y, down], [xs[-1], y, down]]) for y in ys])
+
+
 def _log_world(rec: rr.RecordingStream, record: RunRecord, t: np.ndarray, body_scale: float) -> None:
     pos = np.asarray(record.position_ft, dtype=float)
     if not len(pos):  # a run that ended before its first step: nothing was flown
@@ -676,14 +692,15 @@ def _log_world(rec: rr.RecordingStream, record: RunRecord, t: np.ndarray, body_s
     rec.log("world/start", rr.Points3D([pos[0]], colors=[(60, 40, 140)], labels=["start"],
                                        radii=rr.Radius.ui_points(6.0)), static=True)
     length = BODY_LENGTH_FT * body_scale
+    rec.log("world/ground", rr.LineStrips3D(ground_grid(pos, length), colors=[(90, 90, 90)],
+                                            radii=rr.Radius.ui_points(0.7)), static=True)
     vertices, colors = aircraft_mesh(length)
     rec.log("world/aircraft/body/mesh", rr.Mesh3D(vertex_positions=vertices, vertex_colors=colors,
                                                   face_rendering=rr.components.MeshFaceRendering.DoubleSided),
             static=True)
     rec.log("world/aircraft/body/axes", rr.Arrows3D(
         vectors=[[0.8 * length, 0, 0], [0, 0.6 * length, 0], [0, 0, 0.4 * length]],
-        colors=[(255, 80, 80), (80, 220, 80), (90, 140, 255)], labels=["x nose", "y right", "z down"],
-        radii=rr.Radius.ui_points(1.5)), static=True)
+        colors=[(255, 80, 80), (80, 220, 80), (90, 140, 255)], radii=rr.Radius.ui_points(1.5)), static=True)
     index = [rr.TimeColumn("sim_time", duration=t)]
     rec.send_columns("world/aircraft", indexes=index, columns=rr.Transform3D.columns(translation=pos))
     rec.send_columns("world/aircraft/body", indexes=index,
