@@ -75,6 +75,11 @@ FLIGHT_QUANTITIES = {
     "nz_g": ("n_z", "g"),
     "airspeed_kts": ("true airspeed", "kt"),
     "groundspeed_kts": ("ground speed", "kt"),
+    "phi_deg": ("bank angle phi", "deg"),
+    "theta_deg": ("pitch attitude theta", "deg"),
+    "heading_change_deg": ("heading change since the start", "deg"),
+    "gamma_deg": ("flight-path angle gamma", "deg"),
+    "altitude_change_ft": ("altitude change", "ft"),
 }
 
 # Colours for the dark theme: light lines on a dark background.

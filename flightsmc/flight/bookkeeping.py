@@ -228,9 +228,7 @@ class RunBook:
                          (t_end, "INFO" if end_reason == "completed" else "ERROR", f"end of run: {end_reason}")],
                         key=lambda e: e[0])
         data = {key: fl[:, i] for i, key in enumerate(RECORDED_FLIGHT_DATA)}
-        flight = {"alpha_deg": data["alpha_deg"], "beta_deg": data["beta_deg"], "nz_g": data["nz_g"],
-                  "airspeed_kts": data["vt_fps"] / FPS_PER_KT,
-                  "groundspeed_kts": np.hypot(data["vn"], data["ve"]) / FPS_PER_KT}
+        flight = flight_data(data, pos, outputs=triple.outputs)
         quat = euler_to_quaternion(data["phi"], data["theta"], data["psi"])
         lims = {n: (float(limits.lo[i]), float(limits.hi[i])) for i, n in enumerate(triple.inputs)}
         metrics = flight_metrics(t, y, y_m, u, S, triple=triple, delta=delta, end_reason=end_reason,
@@ -256,6 +254,29 @@ class RunBook:
                          units=dict(triple.units), commands={n: r[ks] for n, r in self._reference.items()},
                          rate_limits={n: float(r) for n, r in zip(triple.inputs, self.rate, strict=True)
                                       if np.isfinite(r)})
+
+
+def flight_data(data: Mapping[str, np.ndarray], position_ft: np.ndarray, *, outputs: Sequence[str]
+                ) -> dict[str, np.ndarray]:
+    """The recorded flight data of a run from its :data:`RECORDED_FLIGHT_DATA` samples and integrated NED position:
+    alpha, beta, n_z, true airspeed and ground speed, bank angle, pitch attitude, the heading's change since the
+    start (unwrapped: no jump at north), the flight-path angle γ = asin(-v_down / |v|) and the altitude change; an
+    angle the channel measures (``beta``, ``phi``, ``theta``)
+    is left to its output plot rather than drawn twice."""
+    speed = np.sqrt(data["vn"] ** 2 + data["ve"] ** 2 + data["vd"] ** 2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        gamma = np.degrees(np.arcsin(np.clip(-data["vd"] / speed, -1.0, 1.0)))
+    flight = {"alpha_deg": data["alpha_deg"], "beta_deg": data["beta_deg"], "nz_g": data["nz_g"],
+              "airspeed_kts": data["vt_fps"] / FPS_PER_KT,
+              "groundspeed_kts": np.hypot(data["vn"], data["ve"]) / FPS_PER_KT,
+              "phi_deg": np.degrees(data["phi"]), "theta_deg": np.degrees(data["theta"]),
+              "heading_change_deg": np.degrees(np.unwrap(data["psi"] - data["psi"][0])) if len(data["psi"])
+              else np.zeros(0), "gamma_deg": gamma,
+              "altitude_change_ft": -np.asarray(position_ft, dtype=float)[:, 2] if len(position_ft) else np.zeros(0)}
+    for angle in ("beta", "phi", "theta"):
+        if angle in outputs:
+            del flight[f"{angle}_deg"]
+    return flight
 
 
 def _peak(x: np.ndarray) -> float | None:
