@@ -24,7 +24,7 @@ from .margins import margins_of
 from .requirements import Requirements, requirement_table
 from .robust import PoleRegion
 from .safe_io import expect
-from .sampled import DEFAULT_CONTROLLER_HZ, check_design, design_loop, requirement_for
+from .sampled import DEFAULT_CONTROLLER_HZ, check_design, design_loop, requirement_for, sampled_loop
 from .smc import compensator, model_following, observer, static
 from .smcdesign import SMCDesign, register_law
 from .triple import DesignTriple
@@ -238,19 +238,45 @@ def design(triple: DesignTriple, method_name: str = "auto", *, region: str | Pol
     req = requirements or (Requirements.from_options(given) if entry.states_requirements else Requirements())
     # None options are left at their defaults, so a design from here always has a rate to fly at.
     hz = getattr(opts, "controller_hz", None) or DEFAULT_CONTROLLER_HZ
+    plants = tuple(getattr(opts, "tuning_plants", ()) or ())
     if outputs and not own_integral:
-        return verified(with_integral_action(entry.designer, triple, outputs, opts), hz, req)
-    return verified(entry.designer(triple, opts), hz, req)
+        return verified(with_integral_action(entry.designer, triple, outputs, opts), hz, req, plants=plants)
+    return verified(entry.designer(triple, opts), hz, req, plants=plants)
 
 
-def verified(design: SMCDesign, hz: float, requirements: Requirements | None = None) -> SMCDesign:
+def plant_set_rows(design: SMCDesign, plants: Sequence[DesignTriple], hz: float, req: Requirements
+                   ) -> list[dict[str, Any]]:
+    """The requirement table of ``design``'s law on each other plant of its plant set (the same channel at another
+    flight point or with actuator lags), each row named ``<requirement> at <plant>`` and reported, not enforced
+    (``hard`` False): the tuning held the law to them there, the design point's rows decide."""
+    rows: list[dict[str, Any]] = []
+    for plant in plants:
+        op = plant.operating_point if isinstance(plant.operating_point, Mapping) else {}
+        lags = op.get("actuator_lags_s")
+        where = str(op.get("flight_point", "another plant")) + (
+            " with lags " + ", ".join(f"{k} {v:g} s" for k, v in lags.items()) if lags else "")
+        loop = sampled_loop(plant, design.law(), hz)
+        sampled = check_design(design, hz, loop=loop)
+        robustness = margins_of(loop, requirement_for(design, hz)).robustness() if sampled["ok"] else {}
+        table = requirement_table(plant, loop, sampled, robustness, req) if sampled["ok"] else [
+            {"requirement": f"sampled loop decay at {hz:g} Hz", "value": float(sampled["decay_rate"]),
+             "bound": float(sampled["min_decay"]), "unit": "1/s", "met": False,
+             "text": f"the sampled loop decays at {sampled['decay_rate']:.4g} 1/s"}]
+        rows += [r | {"requirement": f"{r['requirement']} at {where}", "text": f"at {where}: {r['text']}",
+                      "hard": False, "plant": where} for r in table]
+    return rows
+
+
+def verified(design: SMCDesign, hz: float, requirements: Requirements | None = None, *,
+             plants: Sequence[DesignTriple] = ()) -> SMCDesign:
     """``design`` with its sampled loop at ``hz`` checked and its margins at the plant input added.
 
     The loop is the design's runtime law on its plant as the runners step it (:mod:`flightsmc.sampled`);
     ``info["sampled"]`` gets :func:`~flightsmc.sampled.check_design`, ``robustness`` the ``disk_margin`` and
     ``effectiveness_range`` of :mod:`flightsmc.margins`, ``info["requirements"]`` each of ``requirements``
     (default :class:`~flightsmc.requirements.Requirements`) with its figure and ``met``
-    (:func:`~flightsmc.requirements.requirement_table`), ``info["requirements_stated"]`` the requirements.
+    (:func:`~flightsmc.requirements.requirement_table`), then the same on each of ``plants``, the other plants of
+    the plant set (:func:`plant_set_rows`), and ``info["requirements_stated"]`` the requirements.
 
     Raises
     ------
@@ -272,7 +298,7 @@ def verified(design: SMCDesign, hz: float, requirements: Requirements | None = N
     margins = margins_of(loop, requirement_for(design, hz))
     robustness = {**design.robustness, **margins.robustness()}
     req = requirements or Requirements()
-    rows = requirement_table(design.plant, loop, sampled, robustness, req)
+    rows = requirement_table(design.plant, loop, sampled, robustness, req) + plant_set_rows(design, plants, hz, req)
     return dataclasses.replace(design, info={**design.info, "sampled": sampled, "requirements": rows,
                                              "requirements_stated": req.to_dict()},
                                robustness=robustness)

@@ -214,3 +214,22 @@ def test_every_shipped_scenario_meets_its_hard_requirements(name):
     module = load_scenario(name)
     d = design_scenario(module.SPEC)[3] if hasattr(module, "SPEC") else module.design()[0]
     assert d.info["requirements"] and all(r["met"] for r in d.info["requirements"] if r["hard"]), design_unmet(d)
+
+
+@pytest.mark.jsbsim
+def test_the_table_reports_the_law_on_every_plant_of_its_plant_set():
+    """A design tuned on a plant set reports its table at each other plant too (named by flight point and lags, not
+    enforced: the design point's rows decide), and the tuning held the law stable at the required decay on each."""
+    from flightsmc.catalogue import load_scenario
+    from flightsmc.scenario import design_scenario
+
+    spec = load_scenario("c172x_longitudinal").SPEC
+    d = design_scenario(spec)[3]
+    rows = d.info["requirements"]
+    at = {r["plant"] for r in rows if "plant" in r}
+    assert at == {f"{p} with lags throttle 1.4 s" for p in ("vc_kts=80,alt_ft=3000", "vc_kts=120,alt_ft=3000")}
+    assert all(r["hard"] is False for r in rows if "plant" in r)
+    for where in at:
+        decay = next(r for r in rows if r["requirement"] == f"sampled loop decay at 60 Hz at {where}")
+        assert decay["met"] and decay["value"] >= decay["bound"], where
+        assert any(r["requirement"] == f"throttle: phase margin at {where}" for r in rows)
