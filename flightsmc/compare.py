@@ -483,7 +483,7 @@ def comparison_blueprint(runs: Sequence[RecordedRun],
                                  name="flight data"))
     summary = rrb.TextDocumentView(origin="/summary", name="summary: which run tracks better, what it costs")
     main = rrb.Horizontal(rrb.Tabs(*tabs, active_tab=0), summary, column_shares=[3, 1]) if tabs else summary
-    return rrb.Blueprint(main, rrb.TimePanel(state="collapsed"), collapse_panels=True)
+    return rrb.Blueprint(main, rrb.TimePanel(state="collapsed", play_state="following"), collapse_panels=True)
 
 
 def write_comparison(paths: Iterable[str | Path], out: str | Path) -> tuple[Path, list[RecordedRun]]:
