@@ -51,3 +51,36 @@ def test_main_job_recording_is_not_blank_in_the_real_viewer(tmp_path):
     # The 3D view (top right) shows the aircraft's blue wings.
     view3d = rgb[int(0.08 * h):int(0.5 * h), int(0.62 * w):]
     assert _count(view3d, lambda r, g, b: (b > 200) & (r < 120) & (g > 100) & (g < 180)) > 300 * area
+
+
+@pytest.mark.slow
+def test_the_comparison_view_shows_both_runs_and_the_band_in_the_real_viewer(tmp_path):
+    """The main job's SMC and its LQG baseline (20 s at M0.30) compared: the tracking tab's error panels (bottom
+    left) hold both runs' traces in their own colours and the acceptable-RMS band, and the summary table (right)
+    is drawn."""
+    from PIL import Image
+
+    from flightsmc.compare import RUN_COLOURS, write_comparison
+
+    spec = f16_longitudinal.SPEC
+    point = spec.flight_points[:1]
+    rrds = [run_scenario(spec, out=tmp_path / name, duration_s=20.0, flight_points=point, quiet=True,
+                         method=method)["runs"][0]["rrd"] for name, method in (("smc", None), ("lqg", "lqg"))]
+    path, runs = write_comparison(rrds, tmp_path / "compare.rrd")
+    assert len(runs) == 2
+    png = screenshot([path], tmp_path / "compare.png", size=(1920, 1080), timeout_s=240.0)
+    rgb = np.asarray(Image.open(png).convert("RGB"))
+    h, w, _ = rgb.shape
+    errors = rgb[int(0.55 * h):int(0.95 * h), :int(0.74 * w)]
+    area = errors.shape[0] * errors.shape[1] / 1e6
+
+    def near(colour, tol=28):
+        c = np.array(colour[:3])
+        return int(np.count_nonzero(np.abs(errors.astype(int) - c).sum(axis=-1) <= tol))
+
+    for colour in RUN_COLOURS[:2]:  # two distinct traces: blue (A) and orange (B)
+        assert near(colour) > 800 * area, colour
+    # The acceptable-RMS band's lines: green, translucent over the dark background.
+    assert _count(errors, lambda r, g, b: (g > 110) & (g > r + 30) & (g > b + 30)) > 300 * area
+    table = rgb[int(0.08 * h):int(0.4 * h), int(0.76 * w):]
+    assert np.mean(table.astype(int).sum(axis=-1) > 400) > 0.005  # the summary's text
