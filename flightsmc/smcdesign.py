@@ -207,11 +207,11 @@ class SMCDesign:
             if not isinstance(data.get(key, {}), Mapping):
                 raise DesignError(f"{source}: {key} must be an object, got {type(data[key]).__name__}")
         for name, value in data["matrices"].items():
-            check_entries(value, f"{source}: matrices.{name}", DesignError)
+            check_entries(value, f"{source}: matrices.{_key(name)}", DesignError)
         gains = {}
         for name, value in data["gains"].items():
             lo, hi, lo_open = GAIN_RANGES.get(name, (-MAX_ENTRY, MAX_ENTRY, False))
-            gains[name] = number(value, f"{source}: gains.{name}", DesignError, lo=lo, hi=hi, lo_open=lo_open)
+            gains[name] = number(value, f"{source}: gains.{_key(name)}", DesignError, lo=lo, hi=hi, lo_open=lo_open)
         poles = data.get("sliding_poles", [])
         if not isinstance(poles, list) or not all(isinstance(p, list) and len(p) == 2 for p in poles):
             raise DesignError(f"{source}: sliding_poles: expected a list of [re, im] pairs, got {poles!r}"[:300])
@@ -220,7 +220,7 @@ class SMCDesign:
                 number(x, f"{source}: sliding_poles[{i}]", DesignError, lo=-MAX_ENTRY, hi=MAX_ENTRY)
         try:
             triple = DesignTriple.from_dict(data["triple"], source=f"{source}: triple")
-            matrices = {k: as_matrix(v, f"matrices.{k}") for k, v in data["matrices"].items()}
+            matrices = {k: as_matrix(v, f"matrices.{_key(k)}") for k, v in data["matrices"].items()}
         except TripleError as exc:
             raise DesignError(str(exc)) from None
         return cls(
@@ -244,6 +244,12 @@ def _requirement_rows(rows: Any, source: str) -> list[dict[str, Any]]:
         raise DesignError(f"{source}: requirements must be a list of objects with 'requirement' (text) and 'met' "
                           f"(true/false), got {str(rows)[:200]}")
     return [dict(r) for r in rows]
+
+
+def _key(name: str) -> str:
+    """A file's key as a message names it: as written when it is a plain name, else quoted with its escapes (a key
+    holding a newline must not break the one-line error)."""
+    return name if name.isidentifier() else repr(name)
 
 
 def load_design(path: str | Path) -> SMCDesign:

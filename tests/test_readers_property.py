@@ -124,6 +124,22 @@ def test_design_reader_and_its_law(design_dict, tmp_path_factory, data):
     assert _snapshot(folder) == before
 
 
+@pytest.mark.parametrize("group", ["matrices", "gains"])
+def test_a_key_with_a_newline_is_named_on_one_line(design_dict, tmp_path, group):
+    """Found by the property test above on CI: a design file whose matrices (or gains) held a key "\\n" gave a
+    two-line error, the key printed as it was."""
+    from flightsmc.errors import DesignError
+    from flightsmc.smcdesign import load_design
+
+    value = {**design_dict, group: {**design_dict[group], "\n": None}}
+    path = tmp_path / "d.json"
+    path.write_text(json.dumps(value))
+    with pytest.raises(DesignError) as err:
+        load_design(path)
+    _one_line_error(err.value)
+    assert f"{group}.'\\n'" in str(err.value)
+
+
 # -- flight points and grids -------------------------------------------------------------------
 
 keys = st.sampled_from(["mach", "vc_kts", "vt_fps", "alt_ft", "gamma_deg", "phi_deg", "psi_deg", "MACH", "x", ""])
