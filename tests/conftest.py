@@ -7,8 +7,14 @@ import tempfile
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 import flightsmc.methods
+
+# The property tests draw the same examples on every machine and run (a fresh CI machine must not be the one that
+# happens on a new failing example): a failure found here is kept as a regression test of its own.
+settings.register_profile("flightsmc", derandomize=True)
+settings.load_profile("flightsmc")
 
 _design = flightsmc.methods.design
 _designs: dict[str, object] = {}
