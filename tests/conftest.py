@@ -55,6 +55,12 @@ def _design_once(triple, method_name="auto", **options):
 flightsmc.methods.design = _design_once
 
 
+@pytest.fixture
+def uncached_design():
+    """``flightsmc.methods.design`` itself, not the test run's cache of it (a test that designs twice on purpose)."""
+    return _design
+
+
 def pytest_configure(config):
     if not hasattr(config, "workerinput") and _CACHE_VARIABLE not in os.environ:  # the controller, or no xdist
         os.environ[_CACHE_VARIABLE] = tempfile.mkdtemp(prefix="flightsmc-test-designs-")

@@ -268,8 +268,8 @@ def test_ill_conditioned_chain_of_integrators():
 
 def test_deterministic_for_a_seed():
     A, B, C = _random_triple(4, 3, 2, 100)
-    a = place_output_feedback(A, B, C, DEFAULT_REGION, seed=3, time_budget_s=60)
-    b = place_output_feedback(A, B, C, DEFAULT_REGION, seed=3, time_budget_s=60)
+    a = place_output_feedback(A, B, C, DEFAULT_REGION, seed=3)
+    b = place_output_feedback(A, B, C, DEFAULT_REGION, seed=3)
     np.testing.assert_array_equal(a.K, b.K)
     assert a.method == b.method
 
@@ -396,3 +396,26 @@ def test_levenberg_marquardt_rejects_a_step_it_cannot_evaluate(beyond):
 
     x = levenberg_marquardt(f, np.array([0.0]), 60)
     assert np.isfinite(x).all() and 9.0 < x[0] <= 10.0
+
+
+def test_a_design_does_not_depend_on_the_clock(monkeypatch, uncached_design):
+    """The placements are bounded by evaluation counts only: with a clock that jumps 1000 s at every reading (a very
+    slow machine) the static and the observer-based designs are the same to the bit."""
+    import itertools
+    import time
+
+    from reference_systems import thesis_triple
+
+    def designs():
+        return [uncached_design(thesis_triple(eid), method, flight_tuning=False)
+                for eid, method in (("thesis-4.9.2", "static"), ("thesis-6.7.1", "observer"))]
+
+    before = designs()
+    ticks = itertools.count(0.0, 1000.0)
+    monkeypatch.setattr(time, "perf_counter", lambda: next(ticks))
+    after = designs()
+    for a, b in zip(before, after, strict=True):
+        assert a.matrices.keys() == b.matrices.keys()
+        for name in a.matrices:
+            np.testing.assert_array_equal(a.matrices[name], b.matrices[name], err_msg=name)
+        assert a.gains == b.gains

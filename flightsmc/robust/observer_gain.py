@@ -10,7 +10,6 @@ the zeros of (A, K, C). The observer design (:mod:`flightsmc.smc.observer`) uses
 from __future__ import annotations
 
 import math
-import time
 from typing import Any
 
 import numpy as np
@@ -48,8 +47,7 @@ def _gain_scale(A: np.ndarray, B: np.ndarray, region: PoleRegion) -> float:
 
 
 def refined_state_feedback(
-    A: np.ndarray, B: np.ndarray, region: PoleRegion, *, seed: int, time_budget_s: float,
-    extra: Any = None, label: str = "K",
+    A: np.ndarray, B: np.ndarray, region: PoleRegion, *, seed: int, extra: Any = None, label: str = "K",
 ) -> tuple[np.ndarray, dict[str, Any]]:
     """Gain K with eig(A - BK) in ``region``, A - BK nearly normal and K moderate (App. C.3, C.16).
 
@@ -86,13 +84,12 @@ def refined_state_feedback(
         M = A - B @ K
         return np.concatenate([_kappas(M) - 1.0, theta / s0, extra_res(K), w_pen * aim.violation(np.linalg.eigvals(M))])
 
-    t0 = time.perf_counter()
     cands: list[tuple[str, np.ndarray]] = []
     last_error: RegionError | None = None
     for gw in (1e-4, 1.0 / s0**2):
         try:
             with np.errstate(all="ignore"):
-                pl = place_state_feedback(A, B, region, seed=seed, gain_weight=gw, time_budget_s=time_budget_s / 3)
+                pl = place_state_feedback(A, B, region, seed=seed, gain_weight=gw)
             cands.append((f"place_state_feedback ({pl.method}, gain weight {gw:.3g})", np.array(pl.K)))
         except RegionError as exc:
             last_error = exc
@@ -101,8 +98,6 @@ def refined_state_feedback(
                                                          else 1e12))
     # Refine the best candidate and, for the least gain that does the job, the open loop (K = 0).
     for name, K0 in [*ranked[:1], ("zero gain", np.zeros((m, n)))]:
-        if time.perf_counter() - t0 > time_budget_s:
-            break
         with np.errstate(all="ignore"):
             res = least_squares(residuals, K0.ravel(), method="trf", max_nfev=80, xtol=1e-10,
                                 ftol=1e-12)
@@ -120,7 +115,7 @@ def refined_state_feedback(
 
 def design_uncertainty_distribution(
     A: np.ndarray, B: np.ndarray, C: np.ndarray, region: PoleRegion, *, B1_weight: float = 1.0,
-    seed: int = 0, time_budget_s: float = 30.0,
+    seed: int = 0,
 ) -> tuple[np.ndarray, dict[str, Any]]:
     """K (n x p) with (A, K, C) minimum phase, CK = I, zeros robustly in ``region``, K close to B.
 
@@ -146,7 +141,7 @@ def design_uncertainty_distribution(
         Where the zeros of (A, K, C) go.
     B1_weight : float
         β of eq. C.16.
-    seed, time_budget_s
+    seed : int
         Passed to the robust placement.
 
     Returns
@@ -175,7 +170,7 @@ def design_uncertainty_distribution(
     A11t, A21t = At[:q, :q], At[q:, :q]
     B1t, B2t = Bt[:q], Bt[q:]
     sb = math.sqrt(B1_weight) / max(float(np.linalg.norm(B)), 1e-300)
-    Kq, info = refined_state_feedback(A11t.T, A21t.T, region, seed=seed, time_budget_s=time_budget_s,
+    Kq, info = refined_state_feedback(A11t.T, A21t.T, region, seed=seed,
                             extra=(lambda Kq: sb * (B1t - Kq.T @ B2t)) if B1_weight > 0 else None, label="Λᵀ")
     Lam = Kq.T
     K = np.linalg.solve(T_c, np.vstack([Lam, np.eye(p)]))

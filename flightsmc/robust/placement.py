@@ -40,7 +40,6 @@ References
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -226,26 +225,21 @@ def _exact_normal(prob: Problem) -> np.ndarray | None:
     return np.linalg.pinv(prob.B) @ (prob.A - T) @ np.linalg.pinv(prob.C)
 
 
-def _search(
-    prob: Problem, *, seed: int, max_iter: int, time_budget_s: float, n_starts: int
-) -> list[_Candidate]:
-    """Run both searches; return every candidate (deterministic for a seed within budget).
+def _search(prob: Problem, *, seed: int, max_iter: int, n_starts: int) -> list[_Candidate]:
+    """Run both searches; return every candidate (deterministic for a seed: bounded by evaluation counts, never by
+    the clock, so that a slower machine gets the same design).
 
     Method 1 runs from its starts with ``max_iter // 4`` evaluations per penalty stage. Method 2
     explores every start with ``max_iter // 6`` per stage, then polishes the two most promising
     results (fewest violations, then smallest cost) with ``max_iter`` more at the final weight.
     """
-    t0 = time.perf_counter()
     n, m, p = prob.n, prob.m, prob.p
     rng = np.random.default_rng(seed)
     cands: list[_Candidate] = []
 
-    def over_budget() -> bool:
-        return time.perf_counter() - t0 > time_budget_s
-
     def done() -> bool:
         feas = [c.measures.K_W for c in cands if c.measures is not None]
-        return bool(feas and min(feas) <= 1.0 + 1e-10 and not prob.use_b1) or over_budget()
+        return bool(feas and min(feas) <= 1.0 + 1e-10 and not prob.use_b1)
 
     K_exact = _exact_normal(prob)
     if K_exact is not None:
@@ -270,8 +264,6 @@ def _search(
         x = minimise(prob, lyap, x0, max(5, max_iter // 4))
         K = lyapunov_residuals(prob, par, x, prob.w_pen)[2]
         lyap_cands.append(_candidate(prob, K, "normal_lyapunov"))
-        if over_budget():
-            break
     cands += lyap_cands
     if done():
         return cands
@@ -291,8 +283,6 @@ def _search(
         x = minimise(prob, kappa, K0.ravel(), max(5, max_iter // 6))
         r = kappa(x, prob.w_pen)[0]
         explored.append((bool(np.any(r[n : 2 * n] > 0)), float(np.sum(r**2)), i, x))
-        if over_budget():
-            break
     explored.sort(key=lambda e: e[:3])
     if all(e[0] for e in explored):
         # rescue: no start reached the region; assign the characteristic polynomial of
@@ -300,8 +290,6 @@ def _search(
         lo, hi = prob.region.real_interval(prob.margin)
         mag = float(np.mean(np.abs(np.linalg.eigvals(prob.A)))) + abs(hi)
         for k in range(4 * max(n_starts, 1)):
-            if over_budget():
-                break
             targets = prob.region.targets(n)
             if k % 2:  # random conjugate pairs left of re_max, clipped into the region below
                 re = hi - 0.05 * abs(hi) - rng.uniform(0.0, 2.0 * mag, size=n // 2)
@@ -366,7 +354,6 @@ def place_output_feedback(
     seed: int = 0,
     gain_weight: float = 1e-4,
     max_iter: int = 40,
-    time_budget_s: float = 5.0,
     n_starts: int = 2,
 ) -> OutputFeedbackPlacement:
     """Robust static output feedback: poles of :math:`A - BKC` in ``region``, nearly normal.
@@ -397,15 +384,12 @@ def place_output_feedback(
         Where the closed-loop poles must lie; validated first.
     seed : int
         Seed of the random starts; the result is a deterministic function of the inputs and
-        ``seed`` unless the time budget cuts the search short.
+        ``seed`` on any machine.
     gain_weight : float
         Weight of ``||K||_F**2`` in the eigvec_condition and normal_lyapunov costs (keeps gains
         moderate; the cost of normality is O(1)).
     max_iter : int
         Residual evaluations allowed per Levenberg–Marquardt run.
-    time_budget_s : float
-        Wall-clock guard: once exceeded, remaining starts are skipped (then the result may
-        depend on machine speed). Normal searches finish far inside the default.
     n_starts : int
         Number of seeded random starts per method.
 
@@ -424,7 +408,7 @@ def place_output_feedback(
     """
     region.validate()
     Am, Bm, Cm = _matrices(A, B, C)
-    _check_options(gain_weight=gain_weight, max_iter=max_iter, time_budget_s=time_budget_s)
+    _check_options(gain_weight=gain_weight, max_iter=max_iter)
     n, m, p = Am.shape[0], Bm.shape[1], Cm.shape[0]
     if n == 0:
         return OutputFeedbackPlacement(
@@ -432,8 +416,7 @@ def place_output_feedback(
             "normal_lyapunov", region, 0.0,
         )
     prob = Problem(Am, Bm, Cm, region, float(gain_weight))
-    cands = _search(prob, seed=seed, max_iter=int(max_iter), time_budget_s=time_budget_s,
-                    n_starts=int(n_starts))
+    cands = _search(prob, seed=seed, max_iter=int(max_iter), n_starts=int(n_starts))
     best = _choose(prob, cands, f"static output-feedback gain K ({m}x{p})")
     assert best.measures is not None
     return OutputFeedbackPlacement(
@@ -454,7 +437,6 @@ def place_state_feedback(
     seed: int = 0,
     gain_weight: float = 1e-4,
     max_iter: int = 40,
-    time_budget_s: float = 5.0,
     n_starts: int = 2,
 ) -> StateFeedbackPlacement:
     """Robust multi-objective state feedback, thesis Appendix C.3 (eq. C.9–C.16).
@@ -477,7 +459,7 @@ def place_state_feedback(
         ``alpha * K_W + beta * ||B1 - K B2||_F**2`` instead of ``K_W``.
     alpha, beta : float
         Weights of J1 and J2 (C.16); ``beta`` is ignored without ``B1``/``B2``.
-    seed, gain_weight, max_iter, time_budget_s, n_starts
+    seed, gain_weight, max_iter, n_starts
         As for :func:`place_output_feedback`.
 
     Returns
@@ -493,8 +475,7 @@ def place_state_feedback(
     """
     region.validate()
     Am, Bm, _ = _matrices(A, B, None)
-    _check_options(alpha=alpha, beta=beta, gain_weight=gain_weight, max_iter=max_iter,
-                   time_budget_s=time_budget_s)
+    _check_options(alpha=alpha, beta=beta, gain_weight=gain_weight, max_iter=max_iter)
     n, m = Am.shape[0], Bm.shape[1]
     if (B1 is None) != (B2 is None):
         raise DesignError("B1 and B2: give both (the residual B1 - K B2 of C.14) or neither")
@@ -513,8 +494,7 @@ def place_state_feedback(
                                       res, "normal_lyapunov", region)
     prob = Problem(Am, Bm, np.eye(n), region, float(gain_weight), float(alpha), B1m, B2m,
                     float(beta) if B1m is not None else 0.0)
-    cands = _search(prob, seed=seed, max_iter=int(max_iter), time_budget_s=time_budget_s,
-                    n_starts=int(n_starts))
+    cands = _search(prob, seed=seed, max_iter=int(max_iter), n_starts=int(n_starts))
     best = _choose(prob, cands, f"state-feedback gain K ({m}x{n})")
     assert best.measures is not None
     res = None if B1m is None or B2m is None else float(np.linalg.norm(B1m - best.K @ B2m))

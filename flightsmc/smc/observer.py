@@ -144,10 +144,6 @@ class ObserverOptions(FlightTuningOptions):
         A known uncertainty distribution matrix (§6.6); designed when None.
     K_s : (m, n-m) array_like, optional
         A given sliding gain (in the regular-form coordinates); designed when None.
-    time_budget_s : float
-        Wall-clock guard of each robust placement. It only stops pathological searches: the
-        searches are bounded by evaluation counts, and a design that hits the guard depends on
-        machine speed, so the default (30 s) is far above a normal design's time.
     uncertainty : float
         Relative size f of the entry perturbations of A and B (±10 % by default) at which the
         candidate designs are compared (:func:`worst_direction_abscissa`).
@@ -207,7 +203,6 @@ class ObserverOptions(FlightTuningOptions):
     seed: int = 0
     K: Any = field(default=None, compare=False)
     K_s: Any = field(default=None, compare=False)
-    time_budget_s: float = 30.0
     uncertainty: float = 0.1
     controller_hz: float = 60.0
 
@@ -222,8 +217,6 @@ class ObserverOptions(FlightTuningOptions):
             raise DesignError(f"delta (boundary layer of eq. 2.33) must be > 0 or None, got {self.delta!r}")
         if not (math.isfinite(self.max_pole) or self.max_pole == math.inf) or not self.max_pole > 0:
             raise DesignError(f"max_pole must be > 0 rad/s, got {self.max_pole!r}")
-        if not (math.isfinite(self.time_budget_s) and self.time_budget_s > 0):
-            raise DesignError(f"time_budget_s must be > 0 s, got {self.time_budget_s!r}")
         if not (isinstance(self.controller_hz, (int, float)) and math.isfinite(self.controller_hz)
                 and 0 < self.controller_hz <= 10000):
             raise DesignError(f"controller_hz must be a rate in (0, 10000] Hz, got {self.controller_hz!r}")
@@ -372,8 +365,7 @@ def design_observer(triple: DesignTriple, options: ObserverOptions | None = None
             K_cands.append((reg, K_given, {"method": "given (§6.6)"}))
             continue
         try:
-            K, k_info = design_uncertainty_distribution(A, B, C, reg, B1_weight=opts.B1_weight, seed=opts.seed,
-                                                        time_budget_s=opts.time_budget_s)
+            K, k_info = design_uncertainty_distribution(A, B, C, reg, B1_weight=opts.B1_weight, seed=opts.seed)
             K_cands.append((reg, K, k_info))
         except RegionError as exc:
             first_error = first_error or exc
@@ -383,8 +375,7 @@ def design_observer(triple: DesignTriple, options: ObserverOptions | None = None
             Ks_cands.append((reg, K_s_given, {"method": "given"}))
             continue
         try:
-            K_s, ks_info = refined_state_feedback(rf.A11, rf.A12, reg, seed=opts.seed, time_budget_s=opts.time_budget_s,
-                                        label="K_s")
+            K_s, ks_info = refined_state_feedback(rf.A11, rf.A12, reg, seed=opts.seed, label="K_s")
             Ks_cands.append((reg, K_s, ks_info))
         except RegionError as exc:
             first_error = first_error or exc
