@@ -541,12 +541,9 @@ def staged_search(cost: Any, starts: Sequence[np.ndarray], evals: int, *, restar
                                           "robust_to_effectiveness": bool(robust)}
 
 
-#: Least decay rate [1/s] of a tuned loop with integral action (e⁻¹ in 50 s). The tuning drives the slowest mode
-#: onto this bound (on the F-16's ``longitudinal_att`` the observer channel of V, kept slow so that gusts are not
-#: chased through the compensator's states), so the bound is what the integral action delivers. A design can ask
-#: for more (``decay_rate``): the main job asks 0.045 1/s (measured in the issue-13 note: with the boundary-layer
-#: rule's start that bound held its slowest mode and took the airspeed error a CG shift of +3 in leaves after 60 s
-#: in calm air from 0.13 to 0.036 ft/s at M0.30/5000 ft; its design since then decays at 0.156 1/s).
+#: Least decay rate [1/s] of a tuned loop with integral action (e⁻¹ in 50 s). The tuning may drive the slowest mode
+#: onto this bound (an airspeed channel kept slow so that gusts are not chased through the compensator's states), so
+#: the bound is what the integral action delivers; a design asks for more with ``decay_rate``.
 INTEGRAL_DECAY_RATE = 0.02
 #: Least decay rate [1/s] without integral action: slow but stable modes are the aircraft's own.
 PLAIN_DECAY_RATE = 0.01
@@ -682,9 +679,7 @@ def default_sensor_noise(triple: DesignTriple) -> dict[str, float]:
     aileron per rad of bank-angle error (the static design 5.5) and sat at the aileron's stops on 91 % of the
     steps after the bank doublet, and the c172x's longitudinal observer design held the throttle at a stop on
     half the steps and departed at 100 and 120 KCAS; with this noise both flew inside their limits. Only the
-    compensator's tuning takes it by default: the observer's would move the main job's design (its campaign's
-    worst case at M0.30 then loses to the LQG's by 0.2 %, and the F-16's longitudinal auto design gets a
-    compensator pole at +0.007 1/s), so an observer design names it (``sensor_noise``, ``--sensor-noise``).
+    compensator's tuning takes it by default; an observer design names it (``sensor_noise``, ``--sensor-noise``).
     """
     op = triple.operating_point if isinstance(triple.operating_point, Mapping) else {}
     measured = set(op.get("outputs", triple.outputs))

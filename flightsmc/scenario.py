@@ -418,8 +418,7 @@ def run_scenario(spec: ScenarioSpec, *, out: Path, duration_s: float | None = No
 #: that name that means something else. The baselines' Bryson weights are their definition (a comparison against
 #: them is of the feedback alone), and so are their flight-tuning options (off unless asked for). Model following's
 #: ``output_scale`` and ``input_scale`` scale the plant before its loop shaping (thesis §7.3.2), where a scenario's
-#: ``output_scale`` is the flight tuning's acceptable RMS: the main job's 0.005 rad and 1.5 ft/s would have been
-#: shaping scales.
+#: ``output_scale`` is the flight tuning's acceptable RMS, which would otherwise become shaping scales.
 _BASELINE_OWN = ("output_scale", "input_scale", "integral", "turbulence", "limit_sigmas", "decay_rate", "effectiveness",
                  "tuning_points", "tuning_actuator_tau_s", "tuning_evals", "tuning_restarts", "sensor_noise")
 _NOT_FROM_SCENARIO = {"lqg": _BASELINE_OWN, "lqi": _BASELINE_OWN, "model_following": ("output_scale", "input_scale")}

@@ -256,7 +256,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--K-a", dest="K_a", type=cli_number(lo=0, hi=1e6), help="additive uncertainty bound K_a")
     p.add_argument("--K-gamma", dest="K_gamma", type=cli_number(lo=0, hi=1e6),
                    help="observer design: the constant K_gamma of rho (eq. 6.6); with --delta it fixes the injection "
-                        "gain K_gamma/delta the law flies (the main job: --delta 30 --K-gamma 0.3)")
+                        "gain K_gamma/delta the law flies (default: the flight tuning's)")
     p.add_argument("--max-pole", dest="max_pole", type=cli_number(lo=0, hi=1e6, lo_open=True),
                    help="bound on |lambda| of the linear closed loop [rad/s] (default 30)")
     p.add_argument("--rho-N", dest="rho_N", type=cli_number(lo=0, hi=1e6), help="weight on ||N|| in eq. C.8")
