@@ -33,6 +33,7 @@ from .record import (
     INPUT_RATE_UNIT,
     Layout,
     data_range,
+    events_view,
     input_rate,
     save_atomically,
     send_series,
@@ -80,6 +81,8 @@ class RecordedRun:
         Every scalar series, sorted by time.
     labels : mapping of entity path to series name
         The names the series were recorded with (they carry the unit).
+    events : sequence of (t [s], level, text)
+        The run's events (limit episodes, the boundary layer, the end), by time.
     """
 
     name: str
@@ -90,6 +93,7 @@ class RecordedRun:
     layout: Layout | None = None
     series: Mapping[str, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     labels: Mapping[str, str] = field(default_factory=dict)
+    events: tuple[tuple[float, str, str], ...] = ()
 
     @property
     def part(self) -> str:
@@ -186,6 +190,7 @@ def read_run(path: str | Path) -> RecordedRun:
     parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
     labels: dict[str, str] = {}
     props: dict[str, dict[str, Any]] = {}
+    events: list[tuple[float, str, str]] = []
     title = path.stem
     try:
         for chunk in RrdReader(str(path)).stream():
@@ -203,6 +208,14 @@ def read_run(path: str | Path) -> RecordedRun:
             for column in ("SeriesLines:names", "SeriesPoints:names"):
                 if column in names:
                     labels[entity] = batch.column(column).to_pylist()[0][0]
+            if entity == "events" and "sim_time" in names and "TextLog:text" in names:
+                times = np.asarray(batch.column("sim_time").cast("int64")) * 1e-9
+                texts = batch.column("TextLog:text").to_pylist()
+                levels = (batch.column("TextLog:level").to_pylist() if "TextLog:level" in names
+                          else [None] * len(texts))
+                events += [(float(t), (lv or ["INFO"])[0], tx[0])
+                           for t, lv, tx in zip(times, levels, texts, strict=True) if tx]
+                continue
             if "sim_time" in names and "Scalars:scalars" in names:
                 t = np.asarray(batch.column("sim_time").cast("int64")) * 1e-9
                 v = np.array([row[0] if row else np.nan for row in batch.column("Scalars:scalars").to_pylist()])
@@ -219,7 +232,7 @@ def read_run(path: str | Path) -> RecordedRun:
     run = props.get("run", {})
     return RecordedRun(name=run_name(run, title), path=path, title=title, properties=run,
                        metrics=props.get("metrics", {}), layout=Layout.from_json(layout) if layout else None,
-                       series=series, labels=labels)
+                       series=series, labels=labels, events=tuple(sorted(events, key=lambda e: e[0])))
 
 
 def _unique(runs: Sequence[RecordedRun]) -> list[RecordedRun]:
@@ -421,6 +434,12 @@ def _write(rec: rr.RecordingStream, runs: Sequence[RecordedRun], diffs: Sequence
         rec.log(d.path, rr.SeriesLines(names=f"{d.output}: {d.name} [{d.unit}]", colors=[d.colour], widths=1.5),
                 static=True)
         send_series(rec, d.path, d.t, d.values)
+    for run in runs:  # each run's events under its own path, its name in front: one log of every run's
+        if run.events:
+            rec.send_columns(f"runs/{run.part}/events",
+                             indexes=[rr.TimeColumn("sim_time", duration=[e[0] for e in run.events])],
+                             columns=rr.TextLog.columns(text=[f"{run.name}: {e[2]}" for e in run.events],
+                                                        level=[e[1] for e in run.events]))
 
 
 def _view(plot: _Plot, runs_series: Mapping[str, np.ndarray], height_pt: float) -> rrb.TimeSeriesView:
@@ -482,6 +501,9 @@ def comparison_blueprint(runs: Sequence[RecordedRun],
         tabs.append(rrb.Vertical(*[rrb.Horizontal(*views[i:i + 3]) for i in range(0, len(views), 3)],
                                  name="flight data"))
     summary = rrb.TextDocumentView(origin="/summary", name="summary: which run tracks better, what it costs")
+    if any(run.events for run in runs):
+        events = events_view("/runs", "events of every run", contents=[f"/runs/{run.part}/events" for run in runs])
+        summary = rrb.Vertical(summary, events, row_shares=[1, 1])
     main = rrb.Horizontal(rrb.Tabs(*tabs, active_tab=0), summary, column_shares=[3, 1]) if tabs else summary
     return rrb.Blueprint(main, rrb.TimePanel(state="collapsed", play_state="following"), collapse_panels=True)
 

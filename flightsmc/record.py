@@ -61,7 +61,7 @@ import rerun.blueprint as rrb
 __all__ = ["APPLICATION_ID", "AIRSPEED_MIN_KTS", "RunRecord", "Layout", "blueprint", "layout_blueprint",
            "layout_of", "merge_layouts", "display_unit", "boundary_layer_events", "key_metrics",
            "write_recording", "save_atomically", "send_series", "data_range", "time_series_view", "input_rate",
-           "rms_rates", "switching_labels", "INPUT_RATE_UNIT"]
+           "rms_rates", "switching_labels", "events_view", "INPUT_RATE_UNIT"]
 
 APPLICATION_ID = "flightsmc"
 
@@ -453,6 +453,14 @@ def _rows(views: Sequence[Any], per_row: int) -> list[rrb.Horizontal]:
     return [rrb.Horizontal(*views[i:i + per_row]) for i in range(0, len(views), per_row)]
 
 
+def events_view(origin: str, name: str, *, contents: Sequence[str] | None = None) -> rrb.TextLogView:
+    """A text-log view of events: simulated time, level and text (the entity path column hidden)."""
+    return rrb.TextLogView(origin=origin, name=name, contents=contents or "$origin/**", columns=rrb.TextLogColumns(
+        timeline_columns=[rrb.encodings.TimelineColumn("sim_time")],
+        text_log_columns=[rrb.encodings.TextLogColumn(kind, visible=kind != "EntityPath")
+                          for kind in ("EntityPath", "LogLevel", "Body")]))
+
+
 def layout_blueprint(layout: Layout, *, tab: int = 0) -> rrb.Blueprint:
     """The saved layout: tabs for tracking (each output against its ideal model, over its error; with
     more than 3 outputs the errors get a tab of their own, so that the plots stay tall enough for
@@ -508,10 +516,7 @@ def layout_blueprint(layout: Layout, *, tab: int = 0) -> rrb.Blueprint:
         tabs.append(rrb.Vertical(*_rows(views, 3), name="flight data"))
     if layout.loop:
         tabs.append(rrb.Spatial2DView(origin="/loop", name="loop: Bode, Nichols, poles"))
-    events = rrb.TextLogView(origin="/events", name="events", columns=rrb.TextLogColumns(
-        timeline_columns=[rrb.encodings.TimelineColumn("sim_time")],
-        text_log_columns=[rrb.encodings.TextLogColumn(kind, visible=kind != "EntityPath")
-                          for kind in ("EntityPath", "LogLevel", "Body")]))
+    events = events_view("/events", "events")
     left = rrb.Tabs(*tabs, active_tab=tab)
     run = rrb.TextDocumentView(origin="/run", name="run")
     if layout.world:

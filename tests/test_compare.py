@@ -288,3 +288,20 @@ def test_two_seconds_of_the_f16_smc_and_lqg_compared(tmp_path):
         assert f"/runs/{run.part}/outputs/theta/command" in series
         assert f"/runs/{run.part}/inputs/throttle/rate_max" in series
     assert f"/differences/theta/{runs[1].part}" in series
+
+
+def test_the_comparison_carries_every_runs_events_under_its_name(compared):
+    """Each run's events come back from its recording (the LQG's exactly the one its run had; the SMC's with the
+    boundary-layer entries its recording adds) and are logged under its own path with its name in front."""
+    from rerun.chunk import RrdReader
+
+    path, runs, _, _ = compared
+    smc, lqg = runs
+    assert lqg.events == ((0.0, "INFO", "start at mach=0.5"),)
+    assert smc.events[0] == (0.0, "INFO", "start at mach=0.5") and any("||s||" in e[2] for e in smc.events[1:])
+    logged = {}
+    for chunk in RrdReader(str(path)).stream():
+        entity = chunk.entity_path.lstrip("/")
+        if entity.startswith("runs/") and entity.endswith("/events"):
+            logged[entity] = [row[0] for row in chunk.to_record_batch().column("TextLog:text").to_pylist()]
+    assert logged == {f"runs/{r.part}/events": [f"{r.name}: {e[2]}" for e in r.events] for r in runs}
