@@ -6,14 +6,16 @@ of ten (the timeline is named ``<quantity> (x<step>)``: index 123 on ``cg_shift_
 1.23). Every run is one point per metric, logged at its index on every quantity timeline at once;
 picking a timeline in the time panel puts that quantity on the x axis of every plot.
 
-Entity paths: ``metrics/<metric>/<series>`` (points, named ``<series> [<unit>]``) and ``readme`` (a
-text document saying how to read the plots). Application id ``flightsmc_campaign``, so that its
+Entity paths: ``metrics/<metric>/<series>`` (points, named ``<series> [<unit>]``; the series' name with every
+run of characters other than letters, digits, ``_``, ``.`` and ``-`` made one ``_``) and ``readme`` (a text
+document saying how to read the plots). Application id ``flightsmc_campaign``, so that its
 blueprint never replaces the one of the run recordings.
 """
 
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -26,7 +28,7 @@ from .errors import FlightSmcError
 from .formatting import series_colour
 from .record import save_atomically
 
-__all__ = ["APPLICATION_ID", "flatten_row", "quantity_step", "write_metrics_scatter"]
+__all__ = ["APPLICATION_ID", "entity_part", "flatten_row", "quantity_step", "write_metrics_scatter"]
 
 APPLICATION_ID = "flightsmc_campaign"
 
@@ -52,6 +54,12 @@ def quantity_step(values: Sequence[float]) -> float:
     return 10.0 ** (math.floor(math.log10(span)) - 2) if span > 0 else 1.0
 
 
+def entity_part(name: str) -> str:
+    """``name`` as one part of an entity path: every run of characters other than letters, digits, ``_``, ``.``
+    and ``-`` made one ``_``."""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or "_"
+
+
 def _number(value: Any) -> float | None:
     if isinstance(value, bool) or not isinstance(value, int | float):
         return None
@@ -59,7 +67,7 @@ def _number(value: Any) -> float | None:
 
 
 def write_metrics_scatter(path: str | Path, rows: Sequence[Mapping[str, Any]], *, quantities: Sequence[str],
-                          metrics: Sequence[str], series: str = "controller",
+                          metrics: Sequence[str], series: str = "controller", colour_by: str | None = None,
                           units: Mapping[str, str] | None = None, title: str = "campaign metrics",
                           recording_id: str | None = None) -> Path:
     """Write the metrics of ``rows`` against each drawn quantity as a Rerun recording.
@@ -76,7 +84,10 @@ def write_metrics_scatter(path: str | Path, rows: Sequence[Mapping[str, Any]], *
     metrics : sequence of str
         Keys of the metrics (one plot each).
     series : str
-        Key whose value names a run's series (one colour each), e.g. the controller.
+        Key whose value names a run's series, e.g. the controller, or the controller and the flight point.
+    colour_by : str, optional
+        Key whose value picks a series' colour (default ``series``): one colour per controller over its
+        flight points' series.
     units : mapping, optional
         Unit of a quantity or a metric (``-`` when absent).
     title : str
@@ -94,7 +105,10 @@ def write_metrics_scatter(path: str | Path, rows: Sequence[Mapping[str, Any]], *
     steps = {q: quantity_step([v for r in rows if (v := _number(r.get(q))) is not None]) for q in quantities}
     timelines = {q: f"{q} (x{steps[q]:g})" for q in quantities}
     names = list(dict.fromkeys(str(r.get(series, "-")) for r in rows))
-    colors = {name: series_colour(i) for i, name in enumerate(names)}  # as the campaign's PNGs
+    key = colour_by or series
+    groups = list(dict.fromkeys(str(r.get(key, "-")) for r in rows))
+    group_of = {str(r.get(series, "-")): str(r.get(key, "-")) for r in rows}
+    colors = {name: series_colour(groups.index(group_of[name])) for name in names}  # as the campaign's PNGs
     points: dict[tuple[str, str], list[tuple[list[int], float]]] = {}
     for r in rows:
         x = [_number(r.get(q)) for q in quantities]
@@ -115,7 +129,7 @@ def write_metrics_scatter(path: str | Path, rows: Sequence[Mapping[str, Any]], *
         rrb.Vertical(rrb.Grid(*views, grid_columns=min(3, len(views))),
                      rrb.TextDocumentView(origin="/readme", name="how to read"), row_shares=[6, 1]),
         rrb.TimePanel(timeline=timelines[quantities[0]], state="expanded"), collapse_panels=True)
-    readme = ("**One point per run, one colour per " + series + ".** The x axis is the drawn quantity picked as "
+    readme = ("**One point per run, one colour per " + key + ".** The x axis is the drawn quantity picked as "
               "the timeline below: " + ", ".join(f"`{timelines[q]}` = {q} [{units.get(q, '-')}] / {steps[q]:g}"
                                                  for q in quantities) + ".")
 
@@ -123,7 +137,7 @@ def write_metrics_scatter(path: str | Path, rows: Sequence[Mapping[str, Any]], *
         rec.send_recording_name(title)
         rec.log("readme", rr.TextDocument(readme, media_type=rr.MediaType.MARKDOWN), static=True)
         for (m, name), pts in points.items():
-            entity = f"metrics/{m}/{name}"
+            entity = f"metrics/{m}/{entity_part(name)}"
             rec.log(entity, rr.SeriesPoints(names=f"{name} [{units.get(m, '-')}]", colors=[colors[name]],
                                             marker_sizes=3.0), static=True)
             idx = np.array([p[0] for p in pts], dtype=np.int64).reshape(len(pts), len(quantities))

@@ -21,6 +21,7 @@ from rrd_reader import read_points, read_properties, series_colours, series_name
 from flightsmc import campaign as cp
 from flightsmc.campaign.figures import ENVELOPE_SIZE_PX, MONTECARLO_SIZE_PX
 from flightsmc.errors import CampaignError
+from flightsmc.metrics_scatter import entity_part
 
 ROOT = Path(__file__).resolve().parents[1]
 POINTS = ["mach=0.3,alt_ft=5000", "mach=0.45,alt_ft=10000"]
@@ -275,38 +276,43 @@ def test_campaign_recording_holds_one_sample_per_run_per_controller(tmp_path):
     path = tmp_path / summary["recording"]
     assert summary["recording"] == "campaign.rrd" and read_properties(path)["name"].startswith(tmp_path.name)
     pts = read_points(path)
-    metrics = ("tracking_error", "tracking_rms.theta", "saturation_fraction", "stable")
-    assert set(pts) == {f"/metrics/{m}/{c}" for m in metrics for c in ("smc", "lqg")} | {
-        "/metrics/paired_tracking_error/smc_minus_lqg"}
+    metrics = ("tracking_error", "tracking_rms.theta", "saturation_fraction")
+    part = {(c, p): entity_part(f"{c} · {p}") for c in ("smc", "lqg", "smc_minus_lqg") for p in POINTS}
+    assert set(pts) == {f"/metrics/{m}/{part[(c, p)]}" for m in metrics for c in ("smc", "lqg") for p in POINTS} | {
+        f"/metrics/paired_tracking_error/{part[('smc_minus_lqg', p)]}" for p in POINTS}
     # Paired on the draw: smc - lqg = -0.1 - 0.02 cg at either point, one per draw and point both flew and finished;
     # the cg axis is the timeline's index, in steps of 0.01 in (an error of 0.02 x 0.005 at most).
-    d = pts["/metrics/paired_tracking_error/smc_minus_lqg"]
     ok = {(r["controller"], r["draw"], r["flight_point"]): r["metrics"]["tracking_error"]
           for r in rows if r["status"] == "ok" and r["stable"]}
-    want = [e - ok[("lqg", k, p)] for (c, k, p), e in ok.items() if c == "smc" and ("lqg", k, p) in ok]
-    assert len(want) == 18 and sorted(d["values"]) == pytest.approx(sorted(want), abs=1e-12)
-    cg = np.array(d["cg_shift_in (x0.01)"]) * 0.01
-    np.testing.assert_allclose(d["values"], -0.1 - 0.02 * cg, atol=1.1e-4)
-    flown = {c: [r for r in rows if r["controller"] == c and r["status"] == "ok"] for c in ("smc", "lqg")}
-    for c, runs in flown.items():
+    for p in POINTS:
+        d = pts[f"/metrics/paired_tracking_error/{part[('smc_minus_lqg', p)]}"]
+        want = [e - ok[("lqg", k, q)] for (c, k, q), e in ok.items() if c == "smc" and q == p and ("lqg", k, q) in ok]
+        assert sorted(d["values"]) == pytest.approx(sorted(want), abs=1e-12)
+        np.testing.assert_allclose(d["values"], -0.1 - 0.02 * np.array(d["cg_shift_in (x0.01)"]) * 0.01, atol=1.1e-4)
+    flown = {(c, p): [r for r in rows if (r["controller"], r["flight_point"]) == (c, p) and r["status"] == "ok"]
+             for c in ("smc", "lqg") for p in POINTS}
+    for (c, p), runs in flown.items():
         stable = [r for r in runs if r["stable"]]
-        assert len(pts[f"/metrics/stable/{c}"]["values"]) == len(runs)  # one sample per flown run
-        assert sorted(pts[f"/metrics/stable/{c}"]["values"]) == sorted(float(r["stable"]) for r in runs)
-        p = pts[f"/metrics/tracking_error/{c}"]  # a diverged run has no score to plot
-        assert sorted(p["values"]) == sorted(r["metrics"]["tracking_error"] for r in stable)
+        sat = pts[f"/metrics/saturation_fraction/{part[(c, p)]}"]["values"]  # one sample per flown run
+        assert sorted(sat) == sorted(r["metrics"]["saturation_fraction"] for r in runs)
+        q = pts[f"/metrics/tracking_error/{part[(c, p)]}"]  # a diverged run has no score to plot
+        assert sorted(q["values"]) == sorted(r["metrics"]["tracking_error"] for r in stable)
         # The drawn quantities are the axes (seeds and constants are not), at the runs' values.
-        assert set(p) - {"values"} == {"cg_shift_in (x0.01)", "actuator_gain.elevator (x0.001)"}
-        np.testing.assert_allclose(sorted(np.array(p["cg_shift_in (x0.01)"]) * 0.01),
+        assert set(q) - {"values"} == {"cg_shift_in (x0.01)", "actuator_gain.elevator (x0.001)"}
+        np.testing.assert_allclose(sorted(np.array(q["cg_shift_in (x0.01)"]) * 0.01),
                                    sorted(r["inputs"]["cg_shift_in"] for r in stable), atol=0.005 + 1e-12)
     names = series_names(path)
-    assert names["/metrics/tracking_error/lqg"] == "lqg [-]" and names["/metrics/saturation_fraction/smc"] == "smc [-]"
-    # One colour per controller everywhere: the recording's are the PNGs' (matplotlib tab10, in row order).
+    assert names[f"/metrics/tracking_error/{part[('lqg', POINTS[0])]}"] == f"lqg · {POINTS[0]} [-]"
+    # One colour per controller everywhere, over all its points: the recording's are the PNGs' (matplotlib tab10, in
+    # row order).
     from matplotlib import colormaps
 
     order = list(dict.fromkeys(r["controller"] for r in rows))
     colours = series_colours(path)
     for j, c in enumerate(order):
-        assert colours[f"/metrics/tracking_error/{c}"] == tuple(round(255 * v) for v in colormaps["tab10"](j)[:3])
+        for p in POINTS:
+            assert colours[f"/metrics/tracking_error/{part[(c, p)]}"] == tuple(
+                round(255 * v) for v in colormaps["tab10"](j)[:3])
 
 
 # -- JSBSim: a short campaign of a sliding-mode design against the baseline -----------------------
@@ -379,9 +385,11 @@ def test_a_campaign_flies_a_sliding_mode_design_against_the_lqg(tmp_path):
     for name in summary["plots"]:
         _image(out / name, ENVELOPE_SIZE_PX if name.startswith("envelope") else MONTECARLO_SIZE_PX)
     pts = read_points(out / "campaign.rrd")
-    for name in ("smc", "lqg"):
-        assert len(pts[f"/metrics/tracking_error/{name}"]["values"]) == 4  # one sample per run
-    assert "actuator_gain.elevator" in " ".join(pts["/metrics/tracking_error/lqg"])
+    for name in ("smc", "lqg"):  # one series per controller and flight point, one sample per run
+        per_point = [pts[f"/metrics/tracking_error/{entity_part(f'{name} · {p}')}"]["values"] for p in c.flight_points]
+        assert sum(len(v) for v in per_point) == 4
+    first_lqg = pts[f"/metrics/tracking_error/{entity_part('lqg · ' + c.flight_points[0])}"]
+    assert "actuator_gain.elevator" in " ".join(first_lqg)
 
 
 @pytest.mark.jsbsim

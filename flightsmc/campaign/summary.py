@@ -9,7 +9,8 @@ is better where: the higher success rate, then the lower worst case (:func:`comp
 Written beside the results: ``summary.json``, ``summary.txt``, the pictures of
 :mod:`~flightsmc.campaign.figures` (``envelope_<controller>_<metric>.png``,
 ``montecarlo_<metric>.png``) and ``campaign.rrd``, a Rerun recording of every run's metrics against
-every drawn quantity, one series per controller (:func:`~flightsmc.metrics_scatter.write_metrics_scatter`).
+every drawn quantity, one series per controller and flight point in the controller's colour
+(:func:`~flightsmc.metrics_scatter.write_metrics_scatter`).
 """
 
 from __future__ import annotations
@@ -345,12 +346,15 @@ def _write_recording(out: Path, col: _Collected, name: str, aircraft: str | None
         quantities = ["draw" if all(isinstance(r.get("draw"), int) for r in rows) else "run_id"]
     rms = sorted({k for r in rows for k in r if k.startswith("tracking_rms.")})
     paired = _paired_rows(rows)
-    metrics = ["tracking_error", *rms, "saturation_fraction", "stable", *(["paired_tracking_error"] if paired else [])]
-    rows = [*rows, *paired]
+    # No "stable" plot: a diverged run is off the score plots, and the summary counts them.
+    metrics = ["tracking_error", *rms, "saturation_fraction", *(["paired_tracking_error"] if paired else [])]
+    # One series per controller and flight point, in the controller's colour (the PNGs'): "smc · mach=0.3,...".
+    rows = [r | {"series": f"{r['controller']} · {r.get('flight_point', '')}"} for r in [*rows, *paired]]
     outputs = _output_units(aircraft)
     units = {k: _unit(k, outputs) for k in [*quantities, *metrics]}
     title = f"{name}: per-run metrics against the drawn quantities"
-    write_metrics_scatter(out / RECORDING, rows, quantities=quantities, metrics=metrics, units=units, title=title,
+    write_metrics_scatter(out / RECORDING, rows, quantities=quantities, metrics=metrics, series="series",
+                          colour_by="controller", units=units, title=title,
                           recording_id=f"{name}-metrics")
     return RECORDING
 
