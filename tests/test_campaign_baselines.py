@@ -419,3 +419,24 @@ def test_effectiveness_of_an_input_the_channel_lacks_is_refused(tmp_path):
                                             r"'longitudinal_att'"):
         cp.prepare_campaign(c, tmp_path / "out")
     assert not (tmp_path / "out" / "campaign.json").exists()
+
+
+def test_position_and_rate_limits_are_pictured_apart_per_input(tmp_path):
+    """A run's limit fractions per input (position and rate) each get their Monte Carlo picture, in the controllers'
+    colours; rows without them (an older campaign's) get none."""
+    from matplotlib import colormaps
+
+    rows = _rows()
+    for r in rows:
+        k = 2.0 if r["controller"] == "lqg" else 1.0
+        r["metrics"] |= {"position_limited.elevator": 0.01 * k * (r["draw"] + 1), "rate_limited.elevator": 0.002 * k,
+                         "position_limited.throttle": 0.0, "rate_limited.throttle": 0.03 * k}
+    summary = cp.write_summary(tmp_path, rows)
+    split = sorted(n for n in summary["plots"] if n.startswith(("montecarlo_position", "montecarlo_rate")))
+    assert split == ["montecarlo_position_limited_elevator.png", "montecarlo_position_limited_throttle.png",
+                     "montecarlo_rate_limited_elevator.png", "montecarlo_rate_limited_throttle.png"]
+    pixels = _image(tmp_path / "montecarlo_position_limited_elevator.png", MONTECARLO_SIZE_PX)
+    for j in range(2):
+        assert _count(pixels, colormaps["tab10"](j)) > 20, j
+    (tmp_path / "old").mkdir()
+    assert not any(n.startswith("montecarlo_position") for n in cp.write_summary(tmp_path / "old", _rows())["plots"])

@@ -60,6 +60,7 @@ class _Group:
     sat: list[float] = field(default_factory=list)
     per_out: dict[str, float] = field(default_factory=dict)
     by_draw: dict[int, float] = field(default_factory=dict)  # tracking error per draw (inf: diverged)
+    limited: dict[str, list[float]] = field(default_factory=dict)  # "position_limited.<u>" ...: fraction per run
 
 
 @dataclass
@@ -98,6 +99,9 @@ def _collect(rows: Iterable[Mapping[str, Any]], *, record: bool = False) -> _Col
             g.by_draw[r["draw"]] = g.errs[-1]
         if "saturation_fraction" in metrics:
             g.sat.append(metrics["saturation_fraction"])
+        for k, v in metrics.items():
+            if k.startswith(("position_limited.", "rate_limited.")):
+                g.limited.setdefault(k, []).append(v)
         if stable:
             g.stable += 1
             for k, v in metrics.items():
@@ -412,6 +416,16 @@ def write_summary(out: str | Path, rows: Mapping[int, Mapping[str, Any]] | Itera
         values = {p: values[p] for p in dict.fromkeys(t["flight_point"] for t in table)}
         path = montecarlo_png(out / f"montecarlo_{label}.png", values, title=f"{name}: {label} over the draws",
                               label=f"{label} [{unit}] (lower is better)")
+        pngs.append(path.name)
+    limits = sorted({k for g in col.groups.values() for k in g.limited}, key=lambda k: (k.split(".", 1)[1], k))
+    points = list(dict.fromkeys(t["flight_point"] for t in table))
+    for key in limits:  # per input, position and rate apart
+        kind, _, u = key.partition(".")
+        spread = {p: {c: col.groups[(c, p)].limited.get(key, []) for c in ctrls if (c, p) in col.groups}
+                  for p in points}
+        path = montecarlo_png(out / f"montecarlo_{kind}_{u}.png", spread,
+                              title=f"{name}: {u} {kind.replace('_', '-')} over the draws",
+                              label=f"{u} {kind.replace('_', ' ')} [fraction of steps] (lower is better)")
         pngs.append(path.name)
     if paired:
         pair = next(iter(next(iter(paired.values()))))

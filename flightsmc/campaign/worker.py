@@ -139,6 +139,9 @@ def flat_metrics(metrics: Mapping[str, Any], tracking_scale: Mapping[str, float]
         out[f"control_rms.{name}"] = v["rms"]
         out[f"control_peak.{name}"] = v["peak"]
         out[f"chattering_per_s.{name}"] = v["chattering_per_s"]
+    for name, v in (metrics.get("inputs") or {}).items():  # the limits split: position and rate, per input
+        out[f"position_limited.{name}"] = v.get("position_limited_fraction")
+        out[f"rate_limited.{name}"] = v.get("rate_limited_fraction")
     for key in ("saturation_fraction", "chattering_per_s", "boundary_layer_fraction", "s_rms", "duration_s",
                 "reach_time_s", "settling_time_s"):
         out[key] = metrics.get(key)
