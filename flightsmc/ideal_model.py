@@ -94,6 +94,17 @@ class IdealModel:
         """Exact zero-order-hold discretisation (Φ, Γ) of ẋ_m = A_m x_m + B_r r over ``dt``."""
         return zoh(self.A_m, self.reference_input, dt)
 
+    def trajectory(self, R: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """(Y_m, U_ff) at every step of the reference ``R`` (steps, tracked): the model's outputs and its feedforward
+        U_ff = L_x x_m + L_r r, stepped exactly (ZOH) from rest; the model does not see the plant, so a whole
+        trajectory is computed up front."""
+        Phi, Gamma = self.discretise(dt)
+        X_m = np.zeros((R.shape[0], self.A_m.shape[0]))
+        GR = R @ Gamma.T
+        for k in range(R.shape[0] - 1):
+            X_m[k + 1] = Phi @ X_m[k] + GR[k]
+        return X_m @ self.C.T, X_m @ self.L_x.T + R @ self.L_r.T
+
     def with_command_lag(self, tau_s: float) -> IdealModel:
         """This model seeing the demand through 1/(τ s + 1): r_f' = (r - r_f)/τ, state [x_m; r_f].
 

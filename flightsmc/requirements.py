@@ -17,16 +17,17 @@ triple's flight condition), and a stable controller.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from .errors import DesignError
-from .flight_tuning import TURBULENCE_LEVELS, has_flight_condition, input_headroom
+from .flight_tuning import TURBULENCE_LEVELS, has_flight_condition, input_headroom, input_limits_known
 from .gusts import DiscreteLoop, closed_loop_rms, flight_condition, gust_model_for
-from .ideal_model import unit_scale
+from .ideal_model import lqr_ideal_model, unit_scale
+from .integral import default_integral_outputs
 from .margins import EFFECTIVENESS_REQUIRED, MIL_GAIN_DB, MIL_PHASE_DEG
 from .margins import requirement_table as margin_rows
 from .margins import unmet as margin_unmet
@@ -86,6 +87,13 @@ class Requirements:
     actuator_tau_s : mapping of input name to float, optional
         First-order lags [s] on those inputs of the plants of ``flight_points`` (actuators slower than the
         linearisation's).
+    manoeuvre : mapping of output name to float, optional
+        The doublet (2 s each way) of each named output, in its unit, the loop must fly inside its input limits:
+        position-limited on at most :data:`MANOEUVRE_POSITION_SHARE` and rate-limited on at most
+        :data:`MANOEUVRE_RATE_SHARE` of the steps, on the sampled linear loop with the inputs' limits and the
+        ideal model's feedforward (:func:`manoeuvre_shares`; large commands are what the turbulence rows cannot
+        see). Default: each output integral action would hold (:func:`~flightsmc.integral.default_integral_outputs`)
+        at twice its unit's typical command (0.1 rad, 0.1 rad/s, 20 ft/s).
     """
 
     acceptable_rms: Mapping[str, float] | None = field(default=None, compare=False)
@@ -98,6 +106,7 @@ class Requirements:
     decay_rate: float | None = None
     flight_points: tuple[str, ...] = ()
     actuator_tau_s: Mapping[str, float] | None = field(default=None, compare=False)
+    manoeuvre: Mapping[str, float] | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         rms = self.acceptable_rms
@@ -132,6 +141,10 @@ class Requirements:
                 raise DesignError("requirements: actuator_tau_s puts lags on the plants of flight_points; name the "
                                   "points too")
             object.__setattr__(self, "actuator_tau_s", {str(k): _positive(v, f"lag of {k!r}") for k, v in lags.items()})
+        if self.manoeuvre is not None:
+            expect(self.manoeuvre, Mapping, "requirements: manoeuvre", DesignError, hint="a mapping like {'phi': 0.2}")
+            object.__setattr__(self, "manoeuvre", {str(k): _positive(v, f"manoeuvre of {k!r}")
+                                                   for k, v in self.manoeuvre.items()})
 
     def tuning_options(self) -> dict[str, Any]:
         """The flight tunings' options that state these requirements (``output_scale``, ``turbulence``,
@@ -159,12 +172,27 @@ class Requirements:
                               f"{list(triple.outputs)}")
         return {o: stated.get(o, 0.25 * unit_scale(triple.units.get(o, ""))) for o in triple.outputs}
 
+    def manoeuvres(self, triple: DesignTriple) -> dict[str, float]:
+        """The doublet amplitude of each output :attr:`manoeuvre` names (its default when None)."""
+        if self.manoeuvre is None:
+            try:
+                held = default_integral_outputs(triple)
+            except DesignError:
+                return {}
+            return {o: 2.0 * unit_scale(triple.units.get(o, "")) for o in held}
+        unknown = sorted(set(self.manoeuvre) - set(triple.outputs))
+        if unknown:
+            raise DesignError(f"requirements: a manoeuvre of {unknown}, which are not outputs of the triple "
+                              f"{list(triple.outputs)}")
+        return dict(self.manoeuvre)
+
     def to_dict(self) -> dict[str, Any]:
         return {"acceptable_rms": dict(self.acceptable_rms or {}), "turbulence": self.turbulence,
                 "limit_turbulence": list(self.limit_turbulence), "limit_sigmas": self.limit_sigmas,
                 "gain_margin_db": self.gain_margin_db, "phase_margin_deg": self.phase_margin_deg,
                 "effectiveness": list(self.effectiveness), "decay_rate": self.decay_rate,
-                "flight_points": list(self.flight_points), "actuator_tau_s": dict(self.actuator_tau_s or {})}
+                "flight_points": list(self.flight_points), "actuator_tau_s": dict(self.actuator_tau_s or {}),
+                "manoeuvre": None if self.manoeuvre is None else dict(self.manoeuvre)}
 
 
 def _row(requirement: str, value: Any, bound: Any, unit: str, met: bool, text: str, *, hard: bool) -> dict[str, Any]:
@@ -204,6 +232,76 @@ def _predicted_rows(plant: DesignTriple, loop: SampledLoop, req: Requirements) -
     return rows
 
 
+#: Largest share of a manoeuvre's steps an input may spend at its position limit [-].
+MANOEUVRE_POSITION_SHARE = 0.05
+#: Largest share of a manoeuvre's steps an input may spend at its rate limit [-].
+MANOEUVRE_RATE_SHARE = 0.10
+#: The manoeuvre: +amplitude from 2 s, -amplitude from 4 s, 0 from 6 s, flown for 20 s [s].
+_DOUBLET_S, _MANOEUVRE_S = (2.0, 4.0, 6.0), 20.0
+
+
+def manoeuvre_shares(plant: DesignTriple, loop: SampledLoop, output: str, amplitude: float,
+                     tracked: Sequence[str]) -> dict[str, tuple[float, float]]:
+    """Per input, the (position-limited, rate-limited) share of the steps of a doublet of ``output``.
+
+    The loop as the runners fly it, linear: the plant held over T (Φ, Γ), the linearised law on the output error
+    e_y = y_m - y, u = L_x x_m + L_r r - u_e with the LQR ideal model of ``tracked``
+    (:func:`~flightsmc.ideal_model.lqr_ideal_model`), each command moved at most its rate limit × T and clipped to
+    its limits from trim. A loop that meets its margins can still ride its limits on a large command (a
+    saturated high-gain loop limit-cycles): this is where that shows.
+    """
+    op = plant.operating_point
+    limits, rates = op["input_limits"], op["input_rate_limits"]
+    u0 = np.asarray(op.get("u0", [0.0] * plant.m), dtype=float)
+    lo = np.array([limits[u][0] for u in plant.inputs]) - u0
+    hi = np.array([limits[u][1] for u in plant.inputs]) - u0
+    T = loop.period
+    step_max = np.array([float(rates[u]) for u in plant.inputs]) * T
+    model = lqr_ideal_model(plant, tuple(tracked))
+    n = int(round(_MANOEUVRE_S / T))
+    t = np.arange(n + 1) * T
+    R = np.zeros((n + 1, len(model.tracked)))
+    up, down, end = _DOUBLET_S
+    R[:, model.tracked.index(output)] = amplitude * (((t >= up) & (t < down)).astype(float) - ((t >= down) & (t < end)))
+    Y_m, U_ff = model.trajectory(R, T)
+    law = loop.law
+    x, xc, u = np.zeros(loop.Phi.shape[0]), np.zeros(law.A_c.shape[0]), np.zeros(plant.m)
+    at_position, at_rate = np.zeros(plant.m), np.zeros(plant.m)
+    for k in range(n):
+        e = Y_m[k] - loop.C @ x
+        demand = U_ff[k] - (law.C_c @ xc + law.D_c @ e)
+        xc = law.A_c @ xc + law.B_c @ e
+        moved = u + np.clip(demand - u, -step_max, step_max)
+        applied = np.clip(moved, lo, hi)
+        at_rate += moved != demand
+        at_position += applied != moved
+        u = applied
+        x = loop.Phi @ x + loop.Gamma @ u
+        if not np.all(np.isfinite(x)):
+            return {name: (1.0, 1.0) for name in plant.inputs}
+    return {name: (float(at_position[i] / n), float(at_rate[i] / n)) for i, name in enumerate(plant.inputs)}
+
+
+def _manoeuvre_rows(plant: DesignTriple, loop: SampledLoop, req: Requirements) -> list[dict[str, Any]]:
+    """The position- and rate-limited shares of each manoeuvre of ``req``, its worst input (module notes)."""
+    doublets = req.manoeuvres(plant)
+    rows: list[dict[str, Any]] = []
+    for o, amplitude in doublets.items():
+        unit = plant.units.get(o, "")
+        try:
+            shares = manoeuvre_shares(plant, loop, o, amplitude, tuple(doublets))
+        except DesignError:  # no ideal model holds these outputs together: nothing to fly
+            return []
+        what = f"{o}: doublet of {amplitude:g} {unit}".rstrip()
+        for j, (kind, bound) in enumerate((("position", MANOEUVRE_POSITION_SHARE), ("rate", MANOEUVRE_RATE_SHARE))):
+            worst = max(shares, key=lambda u: shares[u][j])
+            v = shares[worst][j]
+            rows.append(_row(f"{what}, {kind}-limited share", v, bound, "", v <= bound,
+                             f"{what}: {worst} at its {kind} limit on {100 * v:.0f} % of the steps (at most "
+                             f"{100 * bound:.0f} %)", hard=False))
+    return rows
+
+
 def requirement_table(plant: DesignTriple, loop: SampledLoop, sampled: Mapping[str, Any],
                       robustness: Mapping[str, Any], req: Requirements | None = None) -> list[dict[str, Any]]:
     """Each requirement of ``req`` (default :class:`Requirements`) on a design's loop, its figure and whether it
@@ -237,7 +335,10 @@ def requirement_table(plant: DesignTriple, loop: SampledLoop, sampled: Mapping[s
         # Integrators (integral action) sit at 1: a controller is unstable when a mode grows.
         rows.append(_row("controller's own spectral radius", rho_c, 1.0, "", rho_c <= 1.0 + 1e-9,
                          f"the controller's own dynamics are unstable (spectral radius {rho_c:.6g})", hard=False))
-    return rows + _predicted_rows(plant, loop, req)
+    rows += _predicted_rows(plant, loop, req)
+    if input_limits_known(plant) and has_flight_condition(plant):
+        rows += _manoeuvre_rows(plant, loop, req)
+    return rows
 
 
 def hard_unmet(rows: list[Mapping[str, Any]]) -> list[str]:

@@ -102,15 +102,10 @@ def ideal_trajectory(model: IdealModel | None, commands: Sequence[Command], T: f
     if model is None:
         return np.zeros((n_steps + 1, 0)), np.zeros((n_steps + 1, p)), np.zeros((n_steps + 1, m))
     times = np.arange(n_steps + 1) * T
-    Phi, Gamma = model.discretise(T)
     R = np.zeros((n_steps + 1, len(model.tracked)))
     for c in commands:
         R[:, model.tracked.index(c.output)] += c.values(times)
-    X_m = np.zeros((n_steps + 1, model.A_m.shape[0]))  # the model may have more states than the plant
-    GR = R @ Gamma.T
-    for k in range(n_steps):
-        X_m[k + 1] = Phi @ X_m[k] + GR[k]
-    return R, X_m @ model.C.T, X_m @ model.L_x.T + R @ model.L_r.T
+    return (R, *model.trajectory(R, T))
 
 
 def default_ideal_model(triple: Any, cfg: FlightConfig, ac: Aircraft,
