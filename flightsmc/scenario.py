@@ -465,8 +465,14 @@ def print_table(summary: Mapping[str, Any]) -> None:
         print(line)
     if summary.get("unmet_requirements"):
         print("the design is below its requirements: " + "; ".join(summary["unmet_requirements"]))
-    if summary.get("predicted_unmet"):
-        print("predicted on its linear loop, not met: " + "; ".join(summary["predicted_unmet"]))
+    unmet = list(summary.get("predicted_unmet") or [])
+    elsewhere = [t for t in unmet if t.startswith("at ")]  # the other plants of the set (methods.plant_set_rows)
+    here = [t for t in unmet if not t.startswith("at ")]
+    if here:
+        print("predicted on its linear loop, not met: " + "; ".join(here))
+    if elsewhere:
+        print(f"predicted at the other plants of its set, not met: {len(elsewhere)} more (listed in summary.json "
+              "and in the design's requirement table)")
 
 
 def scenario_main(spec: ScenarioSpec, doc: str, argv: Sequence[str] | None = None) -> int:

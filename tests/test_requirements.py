@@ -233,3 +233,17 @@ def test_the_table_reports_the_law_on_every_plant_of_its_plant_set():
         decay = next(r for r in rows if r["requirement"] == f"sampled loop decay at 60 Hz at {where}")
         assert decay["met"] and decay["value"] >= decay["bound"], where
         assert any(r["requirement"] == f"throttle: phase margin at {where}" for r in rows)
+
+
+def test_the_run_table_lists_the_design_points_shortfalls_and_counts_the_plant_sets(capsys):
+    """The printed summary names what the design point misses and only counts the rows at the other plants of its
+    set (summary.json and the design's table keep them all)."""
+    from flightsmc.scenario import print_table
+
+    print_table({"runs": [], "predicted_unmet": ["V: predicted RMS 3.9 ft/s > 1.2",
+                                                 "at mach=0.45,alt_ft=10000: V: predicted RMS 4.4 ft/s > 1.2",
+                                                 "at mach=0.5,alt_ft=15000: V: predicted RMS 3.5 ft/s > 1.2"]})
+    out = capsys.readouterr().out.splitlines()
+    assert "predicted on its linear loop, not met: V: predicted RMS 3.9 ft/s > 1.2" in out
+    assert any(line.startswith("predicted at the other plants of its set, not met: 2 more") for line in out)
+    assert not any("mach=0.45" in line for line in out)
