@@ -17,7 +17,7 @@ triple's flight condition), and a stable controller.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -26,7 +26,7 @@ import numpy as np
 from .errors import DesignError
 from .flight_tuning import TURBULENCE_LEVELS, has_flight_condition, input_headroom, input_limits_known
 from .gusts import DiscreteLoop, closed_loop_rms, flight_condition, gust_model_for
-from .ideal_model import lqr_ideal_model, unit_scale
+from .ideal_model import IdealModel, lqr_ideal_model, unit_scale
 from .integral import default_integral_outputs
 from .margins import EFFECTIVENESS_REQUIRED, MIL_GAIN_DB, MIL_PHASE_DEG
 from .margins import requirement_table as margin_rows
@@ -241,23 +241,22 @@ _DOUBLET_S, _MANOEUVRE_S = (2.0, 4.0, 6.0), 20.0
 
 
 def manoeuvre_shares(plant: DesignTriple, loop: SampledLoop, output: str, amplitude: float,
-                     tracked: Sequence[str]) -> dict[str, tuple[float, float]]:
+                     model: IdealModel) -> dict[str, tuple[float, float]]:
     """Per input, the (position-limited, rate-limited) share of the steps of a doublet of ``output``.
 
     The loop as the runners fly it, linear: the plant held over T (Φ, Γ), the linearised law on the output error
-    e_y = y_m - y, u = L_x x_m + L_r r - u_e with the LQR ideal model of ``tracked``
-    (:func:`~flightsmc.ideal_model.lqr_ideal_model`), each command moved at most its rate limit × T and clipped to
+    e_y = y_m - y, u = L_x x_m + L_r r - u_e with the ideal ``model`` (the LQR one of the outputs flown,
+    :func:`~flightsmc.ideal_model.lqr_ideal_model`), each command moved at most its rate limit × T and clipped to
     its limits from trim. A loop that meets its margins can still ride its limits on a large command (a
     saturated high-gain loop limit-cycles): this is where that shows.
     """
     op = plant.operating_point
-    limits, rates = op["input_limits"], op["input_rate_limits"]
+    limits = op["input_limits"]
     u0 = np.asarray(op.get("u0", [0.0] * plant.m), dtype=float)
     lo = np.array([limits[u][0] for u in plant.inputs]) - u0
     hi = np.array([limits[u][1] for u in plant.inputs]) - u0
     T = loop.period
-    step_max = np.array([float(rates[u]) for u in plant.inputs]) * T
-    model = lqr_ideal_model(plant, tuple(tracked))
+    step_max = input_headroom(plant)[1] * T
     n = int(round(_MANOEUVRE_S / T))
     t = np.arange(n + 1) * T
     R = np.zeros((n + 1, len(model.tracked)))
@@ -285,13 +284,16 @@ def manoeuvre_shares(plant: DesignTriple, loop: SampledLoop, output: str, amplit
 def _manoeuvre_rows(plant: DesignTriple, loop: SampledLoop, req: Requirements) -> list[dict[str, Any]]:
     """The position- and rate-limited shares of each manoeuvre of ``req``, its worst input (module notes)."""
     doublets = req.manoeuvres(plant)
+    if not doublets:
+        return []
+    try:
+        model = lqr_ideal_model(plant, tuple(doublets))
+    except DesignError:  # no ideal model holds these outputs together: nothing to fly
+        return []
     rows: list[dict[str, Any]] = []
     for o, amplitude in doublets.items():
         unit = plant.units.get(o, "")
-        try:
-            shares = manoeuvre_shares(plant, loop, o, amplitude, tuple(doublets))
-        except DesignError:  # no ideal model holds these outputs together: nothing to fly
-            return []
+        shares = manoeuvre_shares(plant, loop, o, amplitude, model)
         what = f"{o}: doublet of {amplitude:g} {unit}".rstrip()
         for j, (kind, bound) in enumerate((("position", MANOEUVRE_POSITION_SHARE), ("rate", MANOEUVRE_RATE_SHARE))):
             worst = max(shares, key=lambda u: shares[u][j])
