@@ -33,6 +33,7 @@ from .record import (
     INPUT_RATE_UNIT,
     Layout,
     data_range,
+    entity_part,
     events_view,
     input_rate,
     save_atomically,
@@ -98,7 +99,7 @@ class RecordedRun:
     @property
     def part(self) -> str:
         """The run's entity-path part: its name with every run of other characters made one ``_``."""
-        return re.sub(r"[^A-Za-z0-9_.-]+", "_", self.name).strip("_") or "run"
+        return entity_part(self.name, empty="run")
 
     def outputs(self) -> list[str]:
         """Names of the outputs recorded (``outputs/<y>/...``), in recorded order."""

@@ -15,7 +15,6 @@ blueprint never replaces the one of the run recordings.
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -26,9 +25,9 @@ import rerun.blueprint as rrb
 
 from .errors import FlightSmcError
 from .formatting import series_colour
-from .record import save_atomically
+from .record import entity_part, save_atomically
 
-__all__ = ["APPLICATION_ID", "entity_part", "flatten_row", "quantity_step", "write_metrics_scatter"]
+__all__ = ["APPLICATION_ID", "flatten_row", "quantity_step", "write_metrics_scatter"]
 
 APPLICATION_ID = "flightsmc_campaign"
 
@@ -52,12 +51,6 @@ def quantity_step(values: Sequence[float]) -> float:
     v = v[np.isfinite(v)]
     span = float(v.max() - v.min()) if v.size else 0.0
     return 10.0 ** (math.floor(math.log10(span)) - 2) if span > 0 else 1.0
-
-
-def entity_part(name: str) -> str:
-    """``name`` as one part of an entity path: every run of characters other than letters, digits, ``_``, ``.``
-    and ``-`` made one ``_``."""
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or "_"
 
 
 def _number(value: Any) -> float | None:

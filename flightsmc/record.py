@@ -48,6 +48,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import uuid
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
@@ -61,7 +62,7 @@ import rerun.blueprint as rrb
 __all__ = ["APPLICATION_ID", "AIRSPEED_MIN_KTS", "RunRecord", "Layout", "blueprint", "layout_blueprint",
            "layout_of", "merge_layouts", "display_unit", "boundary_layer_events", "key_metrics",
            "write_recording", "save_atomically", "send_series", "data_range", "time_series_view", "input_rate",
-           "rms_rates", "switching_labels", "events_view", "INPUT_RATE_UNIT"]
+           "rms_rates", "switching_labels", "events_view", "entity_part", "png_bytes", "INPUT_RATE_UNIT"]
 
 APPLICATION_ID = "flightsmc"
 
@@ -367,6 +368,12 @@ def _band(record: RunRecord, name: str) -> float | None:
     if value is None or not (math.isfinite(value) and value > 0):
         return None
     return float(value) * display_unit(record.units.get(name))[1]
+
+
+def entity_part(name: str, *, empty: str = "_") -> str:
+    """``name`` as one part of an entity path: every run of characters other than letters, digits, ``_``, ``.``
+    and ``-`` made one ``_`` (``empty`` when nothing is left)."""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("_") or empty
 
 
 def png_bytes(image: np.ndarray) -> bytes:

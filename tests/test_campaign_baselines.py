@@ -21,7 +21,7 @@ from rrd_reader import read_points, read_properties, series_colours, series_name
 from flightsmc import campaign as cp
 from flightsmc.campaign.figures import ENVELOPE_SIZE_PX, MONTECARLO_SIZE_PX
 from flightsmc.errors import CampaignError
-from flightsmc.metrics_scatter import entity_part
+from flightsmc.record import entity_part
 
 ROOT = Path(__file__).resolve().parents[1]
 POINTS = ["mach=0.3,alt_ft=5000", "mach=0.45,alt_ft=10000"]

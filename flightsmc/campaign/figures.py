@@ -13,7 +13,6 @@ backend switch) and written as 8-bit RGB PNGs.
 
 from __future__ import annotations
 
-import io
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -22,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from ..formatting import series_colour
+from ..record import png_bytes
 from ..safe_io import atomic_write
 
 __all__ = ["ENVELOPE_SIZE_PX", "MONTECARLO_SIZE_PX", "envelope_png", "montecarlo_png"]
@@ -47,13 +47,8 @@ def _figure(size_px: tuple[int, int]) -> Any:
 
 def _save_png(fig: Any, path: str | Path) -> Path:
     """Render ``fig`` on its Agg canvas and write it as an 8-bit RGB PNG (atomically)."""
-    from PIL import Image
-
     fig.canvas.draw()
-    rgb = np.asarray(fig.canvas.buffer_rgba())[..., :3]
-    buf = io.BytesIO()
-    Image.fromarray(np.ascontiguousarray(rgb)).save(buf, format="PNG")
-    return atomic_write(path, buf.getvalue(), "PNG")
+    return atomic_write(path, png_bytes(np.asarray(fig.canvas.buffer_rgba())[..., :3]), "PNG")
 
 
 def _text(v: float) -> str:
