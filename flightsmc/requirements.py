@@ -35,7 +35,7 @@ from .safe_io import expect
 from .sampled import SampledLoop
 from .triple import DesignTriple
 
-__all__ = ["Requirements", "requirement_table", "hard_unmet", "design_unmet", "predicted_unmet",
+__all__ = ["Requirements", "requirement_table", "hard_unmet", "design_unmet", "predicted_unmet", "plant_set_unmet",
            "DEFAULT_LIMIT_TURBULENCE"]
 
 #: The turbulence levels in which every input must stay inside its limits, by default.
@@ -351,6 +351,12 @@ def hard_unmet(rows: list[Mapping[str, Any]]) -> list[str]:
 def predicted_unmet(design: Any) -> list[str]:
     """The predicted requirements a design does not meet (``info["requirements"]`` rows that are not hard)."""
     return [r["text"] for r in design.info.get("requirements") or [] if r.get("hard") is False and not r["met"]]
+
+
+def plant_set_unmet(design: Any) -> list[str]:
+    """Those of :func:`predicted_unmet` at the other plants of the design's plant set (rows with a ``plant``)."""
+    return [r["text"] for r in design.info.get("requirements") or []
+            if r.get("hard") is False and not r["met"] and "plant" in r]
 
 
 def acceptable_rms_of(design: Any) -> dict[str, float]:

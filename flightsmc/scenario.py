@@ -28,7 +28,7 @@ from .flight.config import MAX_SEED
 from .formatting import format_complex
 from .loop_page import loop_page
 from .record import write_recording
-from .requirements import Requirements, acceptable_rms_of, design_unmet, predicted_unmet
+from .requirements import Requirements, acceptable_rms_of, design_unmet, plant_set_unmet, predicted_unmet
 from .safe_io import cli_number, controller_frames, strict_float, write_json
 from .smcdesign import SMCDesign
 
@@ -407,6 +407,7 @@ def run_scenario(spec: ScenarioSpec, *, out: Path, duration_s: float | None = No
         summary = {"scenario": spec.name, "aircraft": ac.name, "channel": spec.channel,
                    "design_point": spec.design_point, "method": design.method, "seed": seed,
                    "unmet_requirements": design_unmet(design), "predicted_unmet": predicted_unmet(design),
+                   "plant_set_unmet": plant_set_unmet(design),
                    "runs": rows}
         write_json(out / "summary.json", summary, "summary file")
         if not quiet:
@@ -465,9 +466,8 @@ def print_table(summary: Mapping[str, Any]) -> None:
         print(line)
     if summary.get("unmet_requirements"):
         print("the design is below its requirements: " + "; ".join(summary["unmet_requirements"]))
-    unmet = list(summary.get("predicted_unmet") or [])
-    elsewhere = [t for t in unmet if t.startswith("at ")]  # the other plants of the set (methods.plant_set_rows)
-    here = [t for t in unmet if not t.startswith("at ")]
+    elsewhere = list(summary.get("plant_set_unmet") or [])  # the other plants of the set (methods.plant_set_rows)
+    here = [t for t in summary.get("predicted_unmet") or [] if t not in set(elsewhere)]
     if here:
         print("predicted on its linear loop, not met: " + "; ".join(here))
     if elsewhere:
@@ -617,7 +617,8 @@ def fly_design_file(path: str | Path, *, points: Sequence[str] | None, out: Path
         summary = {"design": str(path), "aircraft": ac.name, "channel": op["channel"],
                    "design_point": op.get("flight_point"), "method": design.method, "seed": seed,
                    "controller": controller, "unmet_requirements": design_unmet(design),
-                   "predicted_unmet": predicted_unmet(design), "runs": rows}
+                   "predicted_unmet": predicted_unmet(design), "plant_set_unmet": plant_set_unmet(design),
+                   "runs": rows}
         write_json(out / "summary.json", summary, "summary file")
         if not quiet:
             print_table(summary)

@@ -240,9 +240,10 @@ def test_the_run_table_lists_the_design_points_shortfalls_and_counts_the_plant_s
     set (summary.json and the design's table keep them all)."""
     from flightsmc.scenario import print_table
 
-    print_table({"runs": [], "predicted_unmet": ["V: predicted RMS 3.9 ft/s > 1.2",
-                                                 "at mach=0.45,alt_ft=10000: V: predicted RMS 4.4 ft/s > 1.2",
-                                                 "at mach=0.5,alt_ft=15000: V: predicted RMS 3.5 ft/s > 1.2"]})
+    elsewhere = ["at mach=0.45,alt_ft=10000: V: predicted RMS 4.4 ft/s > 1.2",
+                 "at mach=0.5,alt_ft=15000: V: predicted RMS 3.5 ft/s > 1.2"]
+    print_table({"runs": [], "predicted_unmet": ["V: predicted RMS 3.9 ft/s > 1.2", *elsewhere],
+                 "plant_set_unmet": elsewhere})
     out = capsys.readouterr().out.splitlines()
     assert "predicted on its linear loop, not met: V: predicted RMS 3.9 ft/s > 1.2" in out
     assert any(line.startswith("predicted at the other plants of its set, not met: 2 more") for line in out)
