@@ -409,16 +409,16 @@ def write_summary(out: str | Path, rows: Mapping[int, Mapping[str, Any]] | Itera
             path = envelope_png(out / f"envelope_{c}_{label}.png", cells, lo, hi,
                                 title=f"{name}: {c}, worst {label} per flight point", label=f"{label} [{unit}]")
             pngs.append(path.name)
+    points = list(dict.fromkeys(t["flight_point"] for t in table))
     for label, attr, unit in (("tracking_error", "errs", "-"), ("saturation", "sat", "fraction of steps")):
         values: dict[str, dict[str, list[float]]] = {}
         for (c, p), g in col.groups.items():
             values.setdefault(p, {})[c] = getattr(g, attr)
-        values = {p: values[p] for p in dict.fromkeys(t["flight_point"] for t in table)}
+        values = {p: values[p] for p in points}
         path = montecarlo_png(out / f"montecarlo_{label}.png", values, title=f"{name}: {label} over the draws",
                               label=f"{label} [{unit}] (lower is better)")
         pngs.append(path.name)
     limits = sorted({k for g in col.groups.values() for k in g.limited}, key=lambda k: (k.split(".", 1)[1], k))
-    points = list(dict.fromkeys(t["flight_point"] for t in table))
     for key in limits:  # per input, position and rate apart
         kind, _, u = key.partition(".")
         spread = {p: {c: col.groups[(c, p)].limited.get(key, []) for c in ctrls if (c, p) in col.groups}
