@@ -117,7 +117,8 @@ class LQGOptions:
         Choose ȳ and ū by the sliding-mode designs' flight tuning (:mod:`flightsmc.baseline_tuning`): the same
         cost against the same requirements, the same search. Off by default: the baseline is then Bryson's rule
         with the scales above.
-    turbulence, limit_sigmas, decay_rate, effectiveness, tuning_plants, tuning_evals, tuning_restarts, sensor_noise
+    turbulence, limit_sigmas, decay_rate, effectiveness, tuning_plants, tuning_evals, tuning_restarts, sensor_noise, \
+manoeuvre
         The flight tuning's requirements and budget, as :class:`~flightsmc.flight_tuning.FlightTuningOptions`
         (``output_scale`` is then each output's acceptable RMS and Bryson's first ȳ).
     """
@@ -137,6 +138,7 @@ class LQGOptions:
     tuning_evals: int = 400
     tuning_restarts: int = 0
     sensor_noise: Mapping[str, float] | None = None
+    manoeuvre: Mapping[str, float] | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         from .flight_tuning import TURBULENCE_LEVELS, check_tuning_extras

@@ -73,22 +73,23 @@ def tune_baseline(triple: DesignTriple, opts: LQGOptions, outs: Sequence[str]) -
                                    output_scale=dict(zip(triple.outputs, ys.tolist(), strict=True)),
                                    input_scale=dict(zip(triple.inputs, us.tolist(), strict=True)))
 
-    def cost(x: np.ndarray, factors: tuple[float, ...] | None = None) -> float:
+    def cost(x: np.ndarray, factors: tuple[float, ...] | None = None, manoeuvre: bool = False) -> float:
         if not np.all(np.isfinite(x)) or np.any(np.abs(x) > MAX_LOG_RATIO):
             return INFEASIBLE
         try:
             loop = baseline_loop(lqi_gains(triple, scaled(x), outs), triple.C, T)
         except (DesignError, np.linalg.LinAlgError):
             return INFEASIBLE
-        return plant_set_cost((problem, *others), [loop], factors=factors)
+        return plant_set_cost((problem, *others), [loop], factors=factors, manoeuvre=manoeuvre)
 
     bryson = np.concatenate([np.log(output_scales(triple) / y0), np.log(input_scales(triple) / u0)])
     starts = [bryson, np.zeros(triple.p + triple.m)]
     starts += [np.concatenate([np.full(triple.p, a), np.zeros(triple.m)]) for a in (math.log(4.0), math.log(16.0))]
+    flown = problem.manoeuvre is not None
     x, report = staged_search(cost, starts, opts.tuning_evals, restarts=opts.tuning_restarts,
-                              scale=np.ones(triple.p + triple.m))
-    J_bryson = cost(bryson)
-    if J_bryson < INFEASIBLE and (report["cost"] is None or J_bryson < report["cost"]):
+                              scale=np.ones(triple.p + triple.m), manoeuvre=flown)
+    J_bryson = cost(bryson, None, flown)
+    if J_bryson < INFEASIBLE and (report["cost"] is None or J_bryson < cost(x, None, flown)):
         x, report = bryson, report | {"cost": J_bryson, "kept": "the default Bryson scales scored lower"}
     if report["cost"] is None and report["cost_nominal"] >= INFEASIBLE:
         raise DesignError(f"the {'lqi' if outs else 'lqg'} flight tuning found no scales whose sampled loop decays at "

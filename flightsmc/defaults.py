@@ -17,6 +17,13 @@ DEFAULT_MAX_POLE = 30.0
 #: Zeros with real part above -ZERO_TOL are treated as not strictly stable (minimum phase needs Re z < -tol).
 ZERO_TOL = 1e-7
 
+#: The lag [s] through which the runners' ideal model sees a pilot's demand (a step then ramps the feedforward in
+#: place of jumping it: :meth:`~flightsmc.ideal_model.IdealModel.with_command_lag`).
+COMMAND_LAG_S = 0.1
+#: The runners' ideal model weighs each input by this share of its range (the ū of
+#: :func:`~flightsmc.ideal_model.lqr_ideal_model`).
+MODEL_INPUT_SHARE = 0.25
+
 #: Feet per second in one knot (1852 m / 3600 s / 0.3048 m).
 FPS_PER_KT = 1852.0 / 3600.0 / 0.3048
 

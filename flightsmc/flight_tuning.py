@@ -33,6 +33,7 @@ import scipy.linalg as sla
 from .errors import DesignError
 from .gusts import DiscreteLoop, GustModel, flight_condition, gust_inputs, gust_model_for
 from .ideal_model import unit_scale
+from .manoeuvre import MANOEUVRE_POSITION_SHARE, MANOEUVRE_RATE_SHARE, Manoeuvre, default_manoeuvres, manoeuvre_for
 from .search import INFEASIBLE
 from .triple import DesignTriple
 
@@ -46,6 +47,12 @@ __all__ = ["FlightObjective", "FlightTuningOptions", "speed_penalty",
 #: Weight of a kσ input excursion beyond its headroom, or a 2σ rate beyond its limit (a steep wall on
 #: top of the quadratic cost of actuator use).
 LIMIT_WEIGHT = 100.0
+#: The share of each manoeuvre bound a tuning aims for (:meth:`TuningProblem.manoeuvre_cost`): the loop it scores
+#: is the law inside its boundary layer, and the switching term the flown law adds there takes some of the rest.
+MANOEUVRE_MARGIN = 0.8
+#: The manoeuvre cost above which a tuning's optimum is repaired (:func:`staged_search`): some input's soft share past
+#: its allowed share (soft counts are at least the hard ones, so every optimum the table would fault is repaired).
+MANOEUVRE_TRIGGER = LIMIT_WEIGHT * (1.0 / MANOEUVRE_MARGIN - 1.0) ** 2
 #: Weight of a tuning's speed bound overrun (:func:`speed_penalty`).
 SPEED_WEIGHT = 1e4
 
@@ -200,11 +207,14 @@ class TuningProblem:
     triple : DesignTriple
     hz : float
     objective : FlightObjective
+    manoeuvre : Manoeuvre, optional
+        The doublets the loop must fly inside its inputs' limits (:meth:`manoeuvre_cost`).
     """
 
     triple: DesignTriple
     hz: float
     objective: FlightObjective = field(default_factory=FlightObjective)
+    manoeuvre: Manoeuvre | None = None
 
     def __post_init__(self) -> None:
         t = self.triple
@@ -421,11 +431,14 @@ class TuningProblem:
 
     def cost(self, loops: Sequence[DiscreteLoop], *, controller_unstable: float = 0.0,
              factors: Sequence[float] | None = None, K_z: np.ndarray | None = None,
-             stable: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None, P: np.ndarray | None = None) -> float:
+             stable: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None, P: np.ndarray | None = None,
+             margin_wall: bool = False) -> float:
         """J of the module notes, worst over ``loops`` (the same law at several injection levels of its
         boundary layer: the design must be good over the whole sector, not at one gain), summed over the
         effectiveness ``factors`` (the objective's by default). ``K_z`` (:meth:`controller_responses`),
-        ``stable`` (:meth:`stable_loops`) and ``P`` (their covariance) when already computed."""
+        ``stable`` (:meth:`stable_loops`) and ``P`` (their covariance) when already computed. ``margin_wall``
+        puts a steep wall (:func:`speed_penalty`) at the target phase margin in place of its gentle penalty: where
+        a steep term (the manoeuvre's) would otherwise buy its way past the margin."""
         if stable is None:
             first = self.stable_loops(loops, factors)
             if isinstance(first, float):
@@ -443,7 +456,23 @@ class TuningProblem:
         _, pm = disk_margin_stack(self._loop_frequency_responses(loops, K_z))
         target = self.objective.phase_margin_deg
         J = J + 0.05 * np.maximum(0.0, target - pm) ** 2 / target
-        return float(np.max(J)) + 10.0 * max(0.0, controller_unstable)
+        wall = speed_penalty(target, max(float(np.min(pm)), 1e-3)) if margin_wall else 0.0
+        return float(np.max(J)) + 10.0 * max(0.0, controller_unstable) + wall
+
+    def manoeuvre_cost(self, loops: Sequence[DiscreteLoop]) -> float:
+        """LIMIT_WEIGHT Σ max(σ / σ̄ - 1, 0)² over the doublets of :attr:`manoeuvre` and the inputs: σ each input's
+        soft position- and rate-limited share of the steps (:meth:`~flightsmc.manoeuvre.Manoeuvre.shares`) flown by
+        the first of ``loops`` on the nominal plant, σ̄ :data:`MANOEUVRE_MARGIN` of the allowed share
+        (:data:`~flightsmc.manoeuvre.MANOEUVRE_POSITION_SHARE`, :data:`~flightsmc.manoeuvre.MANOEUVRE_RATE_SHARE`);
+        the doublets beyond the inputs are not flown, and without doublets it is 0. Zero where the manoeuvre flies
+        inside its limits, so it changes no tuning that already does."""
+        if self.manoeuvre is None:
+            return 0.0
+        lp, m = loops[0], self.manoeuvre
+        flown = [o for o in m.outputs if o not in m.beyond]
+        shares = m.shares(self.Phi, self.Gam, self.triple.C, [(lp.H_x, lp.H_y, lp.C_u, lp.D_u)], soft=True, only=flown)
+        bound = MANOEUVRE_MARGIN * np.array([MANOEUVRE_POSITION_SHARE, MANOEUVRE_RATE_SHARE])
+        return float(LIMIT_WEIGHT * np.sum(np.maximum(shares / bound - 1.0, 0.0) ** 2))
 
     def report(self, loop: DiscreteLoop) -> dict[str, Any]:
         """The predicted turbulence response and margins of one loop (for ``info``)."""
@@ -467,9 +496,12 @@ class TuningProblem:
 
 
 def plant_set_cost(problems: Sequence[TuningProblem], loops: Sequence[DiscreteLoop], *,
-                   controller_unstable: float = 0.0, factors: Sequence[float] | None = None) -> float:
+                   controller_unstable: float = 0.0, factors: Sequence[float] | None = None,
+                   manoeuvre: bool = False) -> float:
     """The cost of one law on a plant set: :meth:`TuningProblem.cost` of ``loops`` on each of ``problems``
-    (the design plant first), added.
+    (the design plant first), added, and with ``manoeuvre`` the design plant's
+    :meth:`~TuningProblem.manoeuvre_cost` (a stable loop's) with its margin held by a wall (``margin_wall``): the
+    margins at the design point are hard requirements, the manoeuvre is not.
 
     The parts that do not depend on the plant are shared: the controller's frequency response is computed
     once, and the stable loops' covariances are solved in one batch (each padded with zero rows to the
@@ -494,14 +526,17 @@ def plant_set_cost(problems: Sequence[TuningProblem], loops: Sequence[DiscreteLo
                     n_i = s[0].shape[-1]
                     Ps[i] = next(parts)[:, :n_i, :n_i]
     total = 0.0
-    for p, s, P_i in zip(problems, stable, Ps, strict=True):
+    for i, (p, s, P_i) in enumerate(zip(problems, stable, Ps, strict=True)):
         total += s if isinstance(s, float) else p.cost(loops, controller_unstable=controller_unstable, factors=factors,
-                                                         K_z=K_z if p.hz == problems[0].hz else None, stable=s, P=P_i)
+                                                         K_z=K_z if p.hz == problems[0].hz else None, stable=s, P=P_i,
+                                                         margin_wall=manoeuvre and i == 0)
+    if manoeuvre and not isinstance(stable[0], float):
+        total += problems[0].manoeuvre_cost(loops)
     return total
 
 
 def staged_search(cost: Any, starts: Sequence[np.ndarray], evals: int, *, restarts: int = 0,
-                  scale: np.ndarray | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+                  scale: np.ndarray | None = None, manoeuvre: bool = False) -> tuple[np.ndarray, dict[str, Any]]:
     """Minimise ``cost(x, factors)`` in two stages (:func:`~flightsmc.search.simplex_search`, Nelder–Mead comparing
     costs with a tolerance, from the best of ``starts`` snapped to a grid): on the nominal plant alone
     (``factors=(1.0,)``) with 60 % of ``evals``, then on every effectiveness factor of the objective from that
@@ -514,6 +549,10 @@ def staged_search(cost: Any, starts: Sequence[np.ndarray], evals: int, *, restar
     ``scale`` is each parameter's scale (default :func:`~flightsmc.search.search_scale` of the start): the
     simplex's first edges, its stopping size and the start's grid (:func:`~flightsmc.search.snapped`).
 
+    With ``manoeuvre``, ``cost(x, None, True)`` adds the manoeuvre's limits (:meth:`TuningProblem.manoeuvre_cost`,
+    a doublet stepped through the limits: costly); when the optimum breaks them (:data:`MANOEUVRE_TRIGGER`), a last
+    stage runs on that cost from the best of the optimum and the starts, twice (``evals // 6`` evaluations each).
+
     Returns
     -------
     x : ndarray
@@ -521,7 +560,7 @@ def staged_search(cost: Any, starts: Sequence[np.ndarray], evals: int, *, restar
         ``cost_initial``, ``cost_nominal``, ``cost`` (the full objective, or None), ``evaluations``,
         ``robust_to_effectiveness`` (whether the second stage found a feasible point).
     """
-    from .search import SearchResult, best_start, search_scale, simplex_search, snapped
+    from .search import SearchResult, best_start, better, search_scale, simplex_search, snapped
 
     nominal = lambda x: cost(x, (1.0,))  # noqa: E731
     fixed = None if scale is None else np.asarray(scale, float)
@@ -535,10 +574,27 @@ def staged_search(cost: Any, starts: Sequence[np.ndarray], evals: int, *, restar
         again = simplex_search(cost, best, scale_at(best.x), max(evals // 2, 50))
         nfev += again.evaluations
         best = again
+    report: dict[str, Any] = {}
+    if manoeuvre and best.cost < INFEASIBLE:
+        with_limits = lambda x: cost(x, None, True)  # noqa: E731
+        flown = SearchResult(best.x, float(with_limits(best.x)), 1)
+        report["manoeuvre_cost_initial"] = flown.cost - best.cost
+        if flown.cost - best.cost > MANOEUVRE_TRIGGER:
+            # From the best of the optimum and the starts (a slower start may be nearer a loop that flies it), then
+            # once more with a fresh simplex.
+            repaired = best_start(with_limits, [best.x, *(snapped(x, scale_at(x)) for x in starts)])
+            if better(flown.cost, repaired.cost) or not better(repaired.cost, flown.cost):
+                repaired = flown
+            for _ in range(2):
+                repaired = simplex_search(with_limits, repaired, scale_at(repaired.x), max(evals // 6, 50))
+                nfev += repaired.evaluations
+            nfev += len(starts) + 2
+            best = SearchResult(repaired.x, float(cost(repaired.x)), 1)
+            report["manoeuvre_cost"] = repaired.cost - best.cost
     robust = best.cost < INFEASIBLE
     return (best.x if robust else s1.x), {"cost_initial": first.cost, "cost_nominal": s1.cost,
                                           "cost": best.cost if robust else None, "evaluations": nfev,
-                                          "robust_to_effectiveness": bool(robust)}
+                                          "robust_to_effectiveness": bool(robust), **report}
 
 
 #: Least decay rate [1/s] of a tuned loop with integral action (e⁻¹ in 50 s). The tuning may drive the slowest mode
@@ -582,6 +638,9 @@ class FlightTuningOptions:
         RMS of the white noise on each measured output (``{"theta": 0.0005}``) the tuning charges the law for.
     limit_sigmas : float
         How many predicted RMS of each input the tuning keeps inside its headroom (:class:`FlightObjective`).
+    manoeuvre : mapping, optional
+        The doublet amplitude of each output (``{"phi": 0.15}``) the tuned loop must fly inside its inputs' limits
+        (:meth:`TuningProblem.manoeuvre_cost`); None: :func:`~flightsmc.manoeuvre.default_manoeuvres`, ``{}``: none.
     """
 
     flight_tuning: bool = True
@@ -596,6 +655,7 @@ class FlightTuningOptions:
     complementary: Any = field(default=None, compare=False)
     sensor_noise: Any = field(default=None, compare=False)
     limit_sigmas: float = 3.0
+    manoeuvre: Any = field(default=None, compare=False)
 
 
 def check_limit_sigmas(k: Any) -> None:
@@ -647,7 +707,7 @@ def _gain_db(alpha: float) -> float:
 
 def check_tuning_extras(opts: Any) -> None:
     """Validate (and freeze) a design's ``tuning_restarts``, ``decay_rate``, ``effectiveness``, ``limit_sigmas``,
-    ``boundary_sigmas`` and ``tuning_plants`` options."""
+    ``boundary_sigmas``, ``manoeuvre`` and ``tuning_plants`` options."""
     if not (isinstance(opts.tuning_restarts, int) and 0 <= opts.tuning_restarts <= 20):
         raise DesignError(f"tuning_restarts must be an integer in [0, 20], got {opts.tuning_restarts!r}")
     rate = opts.decay_rate
@@ -658,6 +718,14 @@ def check_tuning_extras(opts: Any) -> None:
     if isinstance(k, bool) or not (isinstance(k, (int, float)) and math.isfinite(k) and k > 0):
         raise DesignError(f"boundary_sigmas must be a finite number > 0 (δ is that many predicted RMS of the "
                           f"switching function), got {k!r}")
+    given = getattr(opts, "manoeuvre", None)
+    if given is not None:
+        if not isinstance(given, Mapping) or not all(
+                isinstance(k, str) and isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                and v > 0 for k, v in given.items()):
+            raise DesignError(f"manoeuvre must map output names to doublet amplitudes > 0 (like {{'phi': 0.15}}; "
+                              f"{{}} for none), got {given!r}")
+        object.__setattr__(opts, "manoeuvre", {k: float(v) for k, v in given.items()})
     object.__setattr__(opts, "effectiveness", tuple(opts.effectiveness))
     object.__setattr__(opts, "tuning_plants", tuple(opts.tuning_plants))
     if not all(isinstance(t, DesignTriple) for t in opts.tuning_plants):
@@ -717,7 +785,11 @@ def tuning_problems(triple: DesignTriple, opts: Any, *,
             raise DesignError("tuning_plants: a plant has no flight condition in its operating_point; "
                               "linearise it from a catalogue aircraft (flightsmc linearize)")
         others.append(TuningProblem(other, hz, objective))
-    return TuningProblem(triple, hz, objective), others
+    given = getattr(opts, "manoeuvre", None)
+    flown = manoeuvre_for(triple, 1.0 / hz, default_manoeuvres(triple) if given is None else dict(given))
+    if flown is not None and set(flown.outputs) <= set(flown.beyond):
+        flown = None
+    return TuningProblem(triple, hz, objective, manoeuvre=flown), others
 
 
 def plant_labels(plants: Sequence[DesignTriple]) -> list[dict[str, Any]]:

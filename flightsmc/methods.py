@@ -172,7 +172,7 @@ MAX_DESIGN_STATES = 60
 #: The requirement options of a flight-tuned method (:class:`~flightsmc.requirements.Requirements`): for it,
 #: ``output_scale`` is each output's acceptable RMS (for the baselines it is Bryson's scale, for model following
 #: a shaping scale).
-_REQUIREMENT_OPTIONS = ("output_scale", "turbulence", "limit_sigmas", "decay_rate")
+_REQUIREMENT_OPTIONS = ("output_scale", "turbulence", "limit_sigmas", "decay_rate", "manoeuvre")
 
 
 def design(triple: DesignTriple, method_name: str = "auto", *, region: str | PoleRegion | None = None,
@@ -189,11 +189,11 @@ def design(triple: DesignTriple, method_name: str = "auto", *, region: str | Pol
 
     ``requirements`` (:class:`~flightsmc.requirements.Requirements`) is what the design is held to and reported
     against (``info["requirements"]``); a flight-tuned design (static, compensator, observer; a baseline with
-    ``flight_tuning=True``) is also tuned for its acceptable RMS, turbulence, kσ and decay rate where no option
-    names them (the plant set of its flight points is linearised by :func:`flightsmc.scenario.design_for`).
+    ``flight_tuning=True``) is also tuned for its acceptable RMS, turbulence, kσ, decay rate and manoeuvre where no
+    option names them (the plant set of its flight points is linearised by :func:`flightsmc.scenario.design_for`).
     Default: the requirements the options state (``output_scale``, ``turbulence``, ``limit_sigmas``,
-    ``decay_rate``; for the baselines ``output_scale`` is also their Bryson scale), except model following's
-    (:attr:`Method.states_requirements`), else the defaults.
+    ``decay_rate``, ``manoeuvre``; for the baselines ``output_scale`` is also their Bryson scale), except model
+    following's (:attr:`Method.states_requirements`), else the defaults.
 
     Raises
     ------

@@ -26,8 +26,8 @@ import numpy as np
 from .errors import DesignError
 from .flight_tuning import TURBULENCE_LEVELS, has_flight_condition, input_headroom, input_limits_known
 from .gusts import DiscreteLoop, closed_loop_rms, flight_condition, gust_model_for
-from .ideal_model import IdealModel, lqr_ideal_model, unit_scale
-from .integral import default_integral_outputs
+from .ideal_model import unit_scale
+from .manoeuvre import MANOEUVRE_POSITION_SHARE, MANOEUVRE_RATE_SHARE, default_manoeuvres, manoeuvre_for
 from .margins import EFFECTIVENESS_REQUIRED, MIL_GAIN_DB, MIL_PHASE_DEG
 from .margins import requirement_table as margin_rows
 from .margins import unmet as margin_unmet
@@ -89,11 +89,12 @@ class Requirements:
         linearisation's).
     manoeuvre : mapping of output name to float, optional
         The doublet (2 s each way) of each named output, in its unit, the loop must fly inside its input limits:
-        position-limited on at most :data:`MANOEUVRE_POSITION_SHARE` and rate-limited on at most
-        :data:`MANOEUVRE_RATE_SHARE` of the steps, on the sampled linear loop with the inputs' limits and the
-        ideal model's feedforward (:func:`manoeuvre_shares`; large commands are what the turbulence rows cannot
-        see). Default: each output integral action would hold (:func:`~flightsmc.integral.default_integral_outputs`)
-        at twice its unit's typical command (0.1 rad, 0.1 rad/s, 20 ft/s).
+        position-limited on at most :data:`~flightsmc.manoeuvre.MANOEUVRE_POSITION_SHARE` and rate-limited on at
+        most :data:`~flightsmc.manoeuvre.MANOEUVRE_RATE_SHARE` of the steps, on the sampled linear loop with the
+        inputs' limits and the ideal model's feedforward (:mod:`flightsmc.manoeuvre`; large commands are what the
+        turbulence rows cannot see); the tunings score it too. Default
+        :func:`~flightsmc.manoeuvre.default_manoeuvres`: each angle or angular rate integral action would hold at
+        twice its unit's typical command (0.1 rad, 0.1 rad/s); ``{}`` asks none.
     """
 
     acceptable_rms: Mapping[str, float] | None = field(default=None, compare=False)
@@ -148,19 +149,22 @@ class Requirements:
 
     def tuning_options(self) -> dict[str, Any]:
         """The flight tunings' options that state these requirements (``output_scale``, ``turbulence``,
-        ``limit_sigmas``, ``decay_rate``, ``tuning_points``, ``tuning_actuator_tau_s``), the unset ones left out."""
+        ``limit_sigmas``, ``decay_rate``, ``tuning_points``, ``tuning_actuator_tau_s``, ``manoeuvre``), the unset
+        ones left out."""
         given = {"output_scale": self.acceptable_rms or None, "turbulence": self.turbulence,
                  "limit_sigmas": self.limit_sigmas, "decay_rate": self.decay_rate,
-                 "tuning_points": self.flight_points or None, "tuning_actuator_tau_s": self.actuator_tau_s or None}
+                 "tuning_points": self.flight_points or None, "tuning_actuator_tau_s": self.actuator_tau_s or None,
+                 "manoeuvre": self.manoeuvre}
         return {k: v for k, v in given.items() if v is not None}
 
     @classmethod
     def from_options(cls, options: Mapping[str, Any]) -> Requirements:
         """The requirements a design's keyword options state: ``output_scale`` (acceptable RMS),
-        ``turbulence``, ``limit_sigmas`` and ``decay_rate`` (None or absent: the default). The plant set of
-        ``tuning_plants`` is not stated by name here (it is already linearised)."""
+        ``turbulence``, ``limit_sigmas``, ``decay_rate`` and ``manoeuvre`` (None or absent: the default). The plant
+        set of ``tuning_plants`` is not stated by name here (it is already linearised)."""
         given = {"acceptable_rms": options.get("output_scale"), "turbulence": options.get("turbulence"),
-                 "limit_sigmas": options.get("limit_sigmas"), "decay_rate": options.get("decay_rate")}
+                 "limit_sigmas": options.get("limit_sigmas"), "decay_rate": options.get("decay_rate"),
+                 "manoeuvre": options.get("manoeuvre")}
         return cls(**{k: v for k, v in given.items() if v is not None})
 
     def acceptable(self, triple: DesignTriple) -> dict[str, float]:
@@ -175,11 +179,7 @@ class Requirements:
     def manoeuvres(self, triple: DesignTriple) -> dict[str, float]:
         """The doublet amplitude of each output :attr:`manoeuvre` names (its default when None)."""
         if self.manoeuvre is None:
-            try:
-                held = default_integral_outputs(triple)
-            except DesignError:
-                return {}
-            return {o: 2.0 * unit_scale(triple.units.get(o, "")) for o in held}
+            return default_manoeuvres(triple)
         unknown = sorted(set(self.manoeuvre) - set(triple.outputs))
         if unknown:
             raise DesignError(f"requirements: a manoeuvre of {unknown}, which are not outputs of the triple "
@@ -232,75 +232,26 @@ def _predicted_rows(plant: DesignTriple, loop: SampledLoop, req: Requirements) -
     return rows
 
 
-#: Largest share of a manoeuvre's steps an input may spend at its position limit [-].
-MANOEUVRE_POSITION_SHARE = 0.05
-#: Largest share of a manoeuvre's steps an input may spend at its rate limit [-].
-MANOEUVRE_RATE_SHARE = 0.10
-#: The manoeuvre: +amplitude from 2 s, -amplitude from 4 s, 0 from 6 s, flown for 20 s [s].
-_DOUBLET_S, _MANOEUVRE_S = (2.0, 4.0, 6.0), 20.0
-
-
-def manoeuvre_shares(plant: DesignTriple, loop: SampledLoop, output: str, amplitude: float,
-                     model: IdealModel) -> dict[str, tuple[float, float]]:
-    """Per input, the (position-limited, rate-limited) share of the steps of a doublet of ``output``.
-
-    The loop as the runners fly it, linear: the plant held over T (Φ, Γ), the linearised law on the output error
-    e_y = y_m - y, u = L_x x_m + L_r r - u_e with the ideal ``model`` (the LQR one of the outputs flown,
-    :func:`~flightsmc.ideal_model.lqr_ideal_model`), each command moved at most its rate limit × T and clipped to
-    its limits from trim. A loop that meets its margins can still ride its limits on a large command (a
-    saturated high-gain loop limit-cycles): this is where that shows.
-    """
-    op = plant.operating_point
-    limits = op["input_limits"]
-    u0 = np.asarray(op.get("u0", [0.0] * plant.m), dtype=float)
-    lo = np.array([limits[u][0] for u in plant.inputs]) - u0
-    hi = np.array([limits[u][1] for u in plant.inputs]) - u0
-    T = loop.period
-    step_max = input_headroom(plant)[1] * T
-    n = int(round(_MANOEUVRE_S / T))
-    t = np.arange(n + 1) * T
-    R = np.zeros((n + 1, len(model.tracked)))
-    up, down, end = _DOUBLET_S
-    R[:, model.tracked.index(output)] = amplitude * (((t >= up) & (t < down)).astype(float) - ((t >= down) & (t < end)))
-    Y_m, U_ff = model.trajectory(R, T)
-    law = loop.law
-    x, xc, u = np.zeros(loop.Phi.shape[0]), np.zeros(law.A_c.shape[0]), np.zeros(plant.m)
-    at_position, at_rate = np.zeros(plant.m), np.zeros(plant.m)
-    for k in range(n):
-        e = Y_m[k] - loop.C @ x
-        demand = U_ff[k] - (law.C_c @ xc + law.D_c @ e)
-        xc = law.A_c @ xc + law.B_c @ e
-        moved = u + np.clip(demand - u, -step_max, step_max)
-        applied = np.clip(moved, lo, hi)
-        at_rate += moved != demand
-        at_position += applied != moved
-        u = applied
-        x = loop.Phi @ x + loop.Gamma @ u
-        if not np.all(np.isfinite(x)):
-            return {name: (1.0, 1.0) for name in plant.inputs}
-    return {name: (float(at_position[i] / n), float(at_rate[i] / n)) for i, name in enumerate(plant.inputs)}
-
-
 def _manoeuvre_rows(plant: DesignTriple, loop: SampledLoop, req: Requirements) -> list[dict[str, Any]]:
-    """The position- and rate-limited shares of each manoeuvre of ``req``, its worst input (module notes)."""
-    doublets = req.manoeuvres(plant)
-    if not doublets:
+    """The position- and rate-limited shares of each manoeuvre of ``req``, its worst input (module notes); a doublet
+    the ideal model's feedforward alone cannot fly inside the limits says so."""
+    flown = manoeuvre_for(plant, loop.period, req.manoeuvres(plant))
+    if flown is None:
         return []
-    try:
-        model = lqr_ideal_model(plant, tuple(doublets))
-    except DesignError:  # no ideal model holds these outputs together: nothing to fly
-        return []
+    law = loop.law
+    shares = flown.shares(loop.Phi, loop.Gamma, loop.C, [(law.A_c, law.B_c, law.C_c, law.D_c)])[0]
     rows: list[dict[str, Any]] = []
-    for o, amplitude in doublets.items():
+    for i, (o, amplitude) in enumerate(zip(flown.outputs, flown.amplitudes, strict=True)):
         unit = plant.units.get(o, "")
-        shares = manoeuvre_shares(plant, loop, o, amplitude, model)
         what = f"{o}: doublet of {amplitude:g} {unit}".rstrip()
+        why = (" (the ideal model's feedforward alone is at the limits: the doublet asks more than the inputs have)"
+               if o in flown.beyond else "")
         for j, (kind, bound) in enumerate((("position", MANOEUVRE_POSITION_SHARE), ("rate", MANOEUVRE_RATE_SHARE))):
-            worst = max(shares, key=lambda u: shares[u][j])
-            v = shares[worst][j]
+            worst = int(np.argmax(shares[i, :, j]))
+            v = float(shares[i, worst, j])
             rows.append(_row(f"{what}, {kind}-limited share", v, bound, "", v <= bound,
-                             f"{what}: {worst} at its {kind} limit on {100 * v:.0f} % of the steps (at most "
-                             f"{100 * bound:.0f} %)", hard=False))
+                             f"{what}: {plant.inputs[worst]} at its {kind} limit on {100 * v:.0f} % of the steps (at "
+                             f"most {100 * bound:.0f} %){why}", hard=False))
     return rows
 
 

@@ -421,7 +421,8 @@ def run_scenario(spec: ScenarioSpec, *, out: Path, duration_s: float | None = No
 #: ``output_scale`` and ``input_scale`` scale the plant before its loop shaping (thesis §7.3.2), where a scenario's
 #: ``output_scale`` is the flight tuning's acceptable RMS, which would otherwise become shaping scales.
 _BASELINE_OWN = ("output_scale", "input_scale", "integral", "turbulence", "limit_sigmas", "decay_rate", "effectiveness",
-                 "tuning_points", "tuning_actuator_tau_s", "tuning_evals", "tuning_restarts", "sensor_noise")
+                 "tuning_points", "tuning_actuator_tau_s", "tuning_evals", "tuning_restarts", "sensor_noise",
+                 "manoeuvre")
 _NOT_FROM_SCENARIO = {"lqg": _BASELINE_OWN, "lqi": _BASELINE_OWN, "model_following": ("output_scale", "input_scale")}
 
 

@@ -1,8 +1,8 @@
-"""The manoeuvre rows of the requirement table: a doublet of each tracked output flown on the sampled linear loop
-with the inputs' position and rate limits (flightsmc.requirements.manoeuvre_shares), what the turbulence rows cannot
-see. On the 737's lateral_full channel at M0.55/15 000 ft (a point no scenario uses) the CLI's default static design
-meets every turbulence row but limit-cycles on the aileron's rate limit in a 0.1 rad bank doublet; the default LQG
-does not. The rows say so, and the flight agrees.
+"""The manoeuvre rows of the requirement table and the tunings' manoeuvre term: a doublet of each held output flown on
+the sampled linear loop with the inputs' position and rate limits (flightsmc.manoeuvre), what the turbulence rows
+cannot see. On the 737's lateral_full channel at M0.55/15 000 ft (a point no scenario uses) a static design tuned for
+turbulence alone meets every turbulence row but limit-cycles on the aileron's rate limit in a 0.1 rad bank doublet;
+the rows say so and the flight agrees, and the default tuning, which flies the doublet too, does not.
 """
 
 from __future__ import annotations
@@ -30,7 +30,12 @@ def test_a_manoeuvre_names_outputs_of_the_triple_with_positive_amplitudes():
 
 @pytest.mark.jsbsim
 @pytest.mark.slow
-def test_the_manoeuvre_rows_flag_the_design_that_limit_cycles_in_flight():
+def test_the_tuning_flies_the_manoeuvre_inside_the_limits_where_the_turbulence_alone_limit_cycles():
+    """Tuned for turbulence alone (``manoeuvre={}``) the static design meets every turbulence row, and its manoeuvre
+    rows flag the limit cycle that flies (measured: aileron rate-limited on 84.5 % of the steps predicted, 77-85 %
+    flown); tuned by default, which scores the doublet too, it flies inside the limits (8.1 % predicted, 6 % flown on
+    a 2-core AMD EPYC) and tracks the bank doublet like the default LQG (phi RMS 0.0031 rad against 0.0026, no
+    turbulence): within half again its error, where the turbulence-only design's limit cycle leaves 40 times it."""
     from dataclasses import replace
 
     from flightsmc.flight.closed_loop import Command, FlightConfig, fly
@@ -40,14 +45,19 @@ def test_the_manoeuvre_rows_flag_the_design_that_limit_cycles_in_flight():
 
     tp = trim("737", "mach=0.55,alt_ft=15000")
     triple = linearise(tp, "lateral_full")
+    turbulence_only = design(triple, "static", manoeuvre={}, requirements=Requirements())
     smc, lqg = design(triple, "static"), design(triple, "lqg")
     rate_row = "phi: doublet of 0.1 rad, rate-limited share"
-    assert not any(not r["met"] for r in smc.info["requirements"] if ": RMS," in r["requirement"])  # turbulence: met
-    assert _rows(smc, "phi: doublet")[rate_row]["value"] > 5 * MANOEUVRE_RATE_SHARE
-    assert _rows(lqg, "phi: doublet")[rate_row]["met"]
+    for d in (turbulence_only, smc):
+        assert not any(not r["met"] for r in d.info["requirements"] if ": RMS," in r["requirement"])
+    assert _rows(turbulence_only, "phi: doublet")[rate_row]["value"] > 5 * MANOEUVRE_RATE_SHARE
+    assert _rows(smc, "phi: doublet")[rate_row]["met"] and _rows(lqg, "phi: doublet")[rate_row]["met"]
     cfg = FlightConfig(duration_s=20.0, controller_hz=smc.controller_hz, tracked=("beta", "phi"), turbulence=None,
                        commands=(Command("phi", "doublet", 0.1, start_s=2.0, width_s=2.0),))
-    flown = {name: fly(d, tp, replace(cfg, controller_hz=d.controller_hz)).metrics["inputs"]["aileron"]
-             for name, d in (("smc", smc), ("lqg", lqg))}
-    assert flown["smc"]["rate_limited_fraction"] > 5 * MANOEUVRE_RATE_SHARE, flown
-    assert flown["lqg"]["rate_limited_fraction"] <= MANOEUVRE_RATE_SHARE, flown
+    flown = {name: fly(d, tp, replace(cfg, controller_hz=d.controller_hz)).metrics
+             for name, d in (("turbulence_only", turbulence_only), ("smc", smc), ("lqg", lqg))}
+    aileron = {name: m["inputs"]["aileron"]["rate_limited_fraction"] for name, m in flown.items()}
+    assert aileron["turbulence_only"] > 5 * MANOEUVRE_RATE_SHARE, aileron
+    assert aileron["smc"] <= MANOEUVRE_RATE_SHARE and aileron["lqg"] <= MANOEUVRE_RATE_SHARE, aileron
+    phi = {name: m["tracking"]["phi"]["rms"] for name, m in flown.items()}
+    assert phi["smc"] <= 1.5 * phi["lqg"] and phi["turbulence_only"] > 10 * phi["lqg"], phi

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from ..defaults import MODEL_INPUT_SHARE
 from ..errors import DesignError, SimulationError
 from ..ideal_model import IdealModel, lqr_ideal_model
 from ..safe_io import controller_frames, expect
@@ -126,7 +127,8 @@ def default_ideal_model(triple: Any, cfg: FlightConfig, ac: Aircraft,
     if not cfg.commands:
         return None
     model = lqr_ideal_model(triple, tuple(tracked) if tracked is not None else tracked_outputs(triple, cfg),
-                            input_scale={n: 0.25 * (ac.inputs[n].max - ac.inputs[n].min) for n in triple.inputs})
+                            input_scale={n: MODEL_INPUT_SHARE * (ac.inputs[n].max - ac.inputs[n].min)
+                                         for n in triple.inputs})
     if cfg.command_lag_s > 0:
         model = model.with_command_lag(cfg.command_lag_s)
     _check_commands_tracked(model, cfg)

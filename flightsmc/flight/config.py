@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..defaults import COMMAND_LAG_S
 from ..errors import SimulationError
 from ..safe_io import expect, integer, number, strict_float
 from .envelope import ENVELOPE_KEYS, Envelope, check_envelope_values
@@ -274,7 +275,7 @@ class FlightConfig:
     actuator_gain: Mapping[str, float] = field(default_factory=dict)
     mass_delta_lbs: float = 0.0
     cg_shift_in: float = 0.0
-    command_lag_s: float = 0.1
+    command_lag_s: float = COMMAND_LAG_S
     complementary: Mapping[str, float] | None = None
     backlash_compensation: bool = True
     plant_mismatch: bool = False

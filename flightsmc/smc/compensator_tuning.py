@@ -206,7 +206,7 @@ def tune_compensator(problem: TuningProblem, cf: CanonicalForm, q: int, K_hat0: 
         beta, gamma = 1.0 / (1.0 + math.exp(-float(x[ends[2]]))), np.exp(x[ends[2] + 1:])  # β in (0, 1)
         return K_hat, K2, Kc2, beta, gamma
 
-    def cost(x: np.ndarray, factors: tuple[float, ...] | None = None) -> float:
+    def cost(x: np.ndarray, factors: tuple[float, ...] | None = None, manoeuvre: bool = False) -> float:
         if not np.all(np.isfinite(x)) or abs(x[ends[2]]) > 30 or np.any(np.abs(x[ends[2] + 1:]) > 8):
             return INFEASIBLE
         K_hat, K2, Kc2, beta, gamma = unpack(x)
@@ -236,7 +236,7 @@ def tune_compensator(problem: TuningProblem, cf: CanonicalForm, q: int, K_hat0: 
             loops = [loop, compensator_loop(B, C, g, problem.T, kappa)]
         except (np.linalg.LinAlgError, DesignError):
             return INFEASIBLE
-        return (plant_set_cost((problem, *others), loops, factors=factors)
+        return (plant_set_cost((problem, *others), loops, factors=factors, manoeuvre=manoeuvre)
                 + speed_penalty(speed, max_pole) + speed_penalty(float(np.max(gamma)), max_pole / 3))
 
     logit = lambda b: math.log(min(max(b, 1e-3), 1 - 1e-3) / (1 - min(max(b, 1e-3), 1 - 1e-3)))  # noqa: E731
@@ -245,7 +245,7 @@ def tune_compensator(problem: TuningProblem, cf: CanonicalForm, q: int, K_hat0: 
     starts = [np.concatenate([head, [logit(beta0)], np.log(np.maximum(gamma0, 1e-4))])]
     starts += [np.concatenate([head, [logit(b)], np.full(m, math.log(max(gm, 1e-4)))])
                for b in (beta0, 0.5, 0.0) for gm in (float(np.max(gamma0)), 3.0, 1.0, 0.3, 0.1)]
-    x, stages = staged_search(cost, starts, evals, restarts=restarts)
+    x, stages = staged_search(cost, starts, evals, restarts=restarts, manoeuvre=problem.manoeuvre is not None)
     K_hat, K2, Kc2, beta, gamma = unpack(x)
     K_hat, Kc2, D2 = balanced(cf, C, K_hat, K2, Kc2, D2, F2)
     g = compensator_gains(A, B, C, cf, K_hat, K2, Kc2, D2, beta=beta, gamma=gamma, alpha=alpha, F2=F2)

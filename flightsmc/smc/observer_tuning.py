@@ -136,7 +136,7 @@ def tune_observer(problem: TuningProblem, rf: RegularForm, K0: np.ndarray, K_s0:
         return parameters(A, B, C, rf, x[:nl].reshape(Lam0.shape), x[nl + p:nl + p + nk].reshape(K_s0.shape),
                           -np.exp(x[nl:nl + p]), float(np.exp(x[-1])), alpha)
 
-    def cost(x: np.ndarray, factors: tuple[float, ...] | None = None) -> float:
+    def cost(x: np.ndarray, factors: tuple[float, ...] | None = None, manoeuvre: bool = False) -> float:
         if not np.all(np.isfinite(x)) or np.any(np.abs(x[nl:nl + p]) > 8) or abs(x[-1]) > 12:
             return INFEASIBLE
         try:
@@ -156,13 +156,14 @@ def tune_observer(problem: TuningProblem, rf: RegularForm, K0: np.ndarray, K_s0:
         obs = np.linalg.eigvals(np.stack([A - (par.L + level * par.K @ par.G_nu) @ C for level in INJECTION_LEVELS]))
         speed = max(float(np.max(np.abs(comp))), float(np.max(np.abs(obs))))
         unstable = max(float(np.max(comp.real)), 0.0)
-        return (plant_set_cost((problem, *others), loops, controller_unstable=unstable, factors=factors)
+        return (plant_set_cost((problem, *others), loops, controller_unstable=unstable, factors=factors,
+                               manoeuvre=manoeuvre)
                 + speed_penalty(speed, max_pole))
 
     # Start from the first design's K, K_s and A22s, with the injection gain of least cost among a few
     # decades (the first design's δ is chosen for speed, not for flight: its gain can be far too high).
     starts = [np.concatenate([x0[:-1], [math.log(gs)]]) for gs in (g0, 1.0, 0.3, 3.0, 0.1, 10.0, 0.01)]
-    x, stages = staged_search(cost, starts, evals, restarts=restarts)
+    x, stages = staged_search(cost, starts, evals, restarts=restarts, manoeuvre=problem.manoeuvre is not None)
     par = unpack(x)
     loop, _ = observer_loop(A, B, C, par.K, par.L, par.S, par.G_l, par.G_nu, problem.T)
     return par, stages | {"predicted": problem.report(loop)}

@@ -80,7 +80,7 @@ def tune_static(problem: TuningProblem, cf: CanonicalForm, K0: np.ndarray, F2: n
         G_l = F @ C @ A @ reaching_N(A, C, F, beta, gamma) + 0.5 * alpha * F
         return K, F, G_l, beta, gamma
 
-    def cost(x: np.ndarray, factors: tuple[float, ...] | None = None) -> float:
+    def cost(x: np.ndarray, factors: tuple[float, ...] | None = None, manoeuvre: bool = False) -> float:
         if not np.all(np.isfinite(x)) or abs(x[nk]) > 30 or np.any(np.abs(x[nk + 1:]) > 8):
             return INFEASIBLE
         try:
@@ -96,14 +96,14 @@ def tune_static(problem: TuningProblem, cf: CanonicalForm, K0: np.ndarray, F2: n
         except np.linalg.LinAlgError:
             return INFEASIBLE
         speed = float(np.max(np.abs(np.linalg.eigvals(A + B @ loop.D_u @ C))))
-        return (plant_set_cost((problem, *others), [loop], factors=factors)
+        return (plant_set_cost((problem, *others), [loop], factors=factors, manoeuvre=manoeuvre)
                 + speed_penalty(speed, max_pole) + speed_penalty(float(np.max(gamma)), max_pole / 3))
 
     # Starts: the first design's K with a grid of β and (common) rates; the search runs from the best.
     logit = lambda b: math.log(min(max(b, 1e-3), 1 - 1e-3) / (1 - min(max(b, 1e-3), 1 - 1e-3)))  # noqa: E731
     starts = [np.concatenate([K0.ravel(), [logit(b)], np.full(m, math.log(max(g, 1e-4)))])
               for b in (beta0, 0.5, 0.0) for g in (gamma0, 3.0, 1.0, 0.3, 0.1)]
-    x, stages = staged_search(cost, starts, evals, restarts=restarts)
+    x, stages = staged_search(cost, starts, evals, restarts=restarts, manoeuvre=problem.manoeuvre is not None)
     K, F, G_l, beta, gamma = matrices(x)
     return K, beta, gamma, stages | {
                             "gamma": gamma.tolist(), "beta": beta,
