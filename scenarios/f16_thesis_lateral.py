@@ -8,7 +8,7 @@ flown at M0.30/5000 ft, M0.45/10000 ft and M0.50/15000 ft in light Dryden turbul
 doublet of 0.1 rad/s (2 s each way from 2 s) with sideslip held, followed through an LQR ideal model
 whose holding prefilter keeps the roll-rate demand (the bank angle integrates it): with a constant
 prefilter the nearly singular D.C. gain asked -0.45 rad/s of roll rate for +0.1. The observer design
-is tuned for light turbulence (:mod:`flightsmc.smc.observer_tuning`); the controller runs at 60 Hz.
+is tuned by the product's tuner to the default requirements; the controller runs at 60 Hz.
 
     python scenarios/f16_thesis_lateral.py --out out/f16_thesis_lateral [--duration 60] [--seed 0]
 """
@@ -16,6 +16,7 @@ is tuned for light turbulence (:mod:`flightsmc.smc.observer_tuning`); the contro
 import sys
 
 from flightsmc.flight.closed_loop import Command, Turbulence
+from flightsmc.requirements import Requirements
 from flightsmc.scenario import ScenarioSpec, scenario_main
 
 SPEC = ScenarioSpec(
@@ -28,6 +29,7 @@ SPEC = ScenarioSpec(
     tracked=("p", "beta"),
     turbulence=Turbulence(kind="dryden", severity=3, windspeed_20ft_fps=15.0),
     method="auto",
+    requirements=Requirements(),
     duration_s=60.0,
     controller_hz=60.0,
 )

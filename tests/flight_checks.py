@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 #: Issue 13: no input position-limited on more than 5 % of the controller steps, or rate-limited on more than 10 %.
 POSITION_LIMITED_MAX = 0.05
@@ -18,6 +20,14 @@ def assert_stable_inside_limits(row: Mapping[str, Any], *, position: float = POS
     for name, v in row["inputs"].items():
         assert v["position_limited_fraction"] <= position, (row["flight_point"], name, v)
         assert v["rate_limited_fraction"] <= rate, (row["flight_point"], name, v)
+
+
+def mean_ratios(tracked: Sequence[str], runs: Sequence[Mapping[str, Any]], baseline: Sequence[Mapping[str, Any]]
+                ) -> dict[str, float]:
+    """Per tracked output, the mean over the points of the per-point tracking RMS ratios of ``runs`` to
+    ``baseline`` (two scenarios' run rows, point by point)."""
+    pairs = list(zip(runs, baseline, strict=True))
+    return {o: float(np.mean([a["tracking_rms"][o] / b["tracking_rms"][o] for a, b in pairs])) for o in tracked}
 
 
 def fly_scenario_point(name: str, point: str, out: Path, *, method: str, seed: int, duration_s: float = 30.0,

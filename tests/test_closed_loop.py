@@ -35,8 +35,9 @@ TOLERANCES = {
     "c172x_lateral": {"phi": 0.3, "beta": 0.06},
 }
 
-#: The least share of steps with ||s|| inside the boundary layer, where a scenario's design puts delta below the gusts.
-MIN_IN_LAYER = {"f16_longitudinal": 0.1}
+#: The least share of steps with ||s|| inside the boundary layer, where a scenario's design puts delta below the gusts
+#: or its doublet takes s out for a while (f16_lateral: 78 % of these 20 s at M0.30, seed 1, on a 2-core AMD EPYC).
+MIN_IN_LAYER = {"f16_longitudinal": 0.1, "f16_lateral": 0.7}
 
 
 @pytest.fixture(scope="module")

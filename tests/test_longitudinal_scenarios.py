@@ -8,9 +8,8 @@ position-limited on more than 5 % of the steps, rate-limited on more than 10 %) 
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
-from flight_checks import assert_stable_inside_limits
+from flight_checks import assert_stable_inside_limits, mean_ratios
 
 from flightsmc.catalogue import load_scenario
 from flightsmc.scenario import run_scenario
@@ -25,18 +24,13 @@ def _pair(name, tmp_path):
     return spec, smc, lqg
 
 
-def _mean_ratios(spec, smc, lqg):
-    return {o: float(np.mean([a["tracking_rms"][o] / b["tracking_rms"][o] for a, b in zip(smc, lqg, strict=True)]))
-            for o in spec.tracked}
-
-
 def test_b737_longitudinal_flies_inside_the_limits_and_tracks_like_the_lqg(tmp_path):
     # Measured (2-core AMD EPYC, seeds 0-1): throttle rate-limited on 8.2 / 1.9 % of the steps, theta RMS 1.2 / 0.7
     # mrad against the LQG's 1.7 / 1.0, V 4.87 / 3.11 ft/s against 4.63 / 2.97 (tuned from the default requirements).
     spec, smc, lqg = _pair("b737_longitudinal", tmp_path)
     for row in smc:
         assert_stable_inside_limits(row)
-    ratios = _mean_ratios(spec, smc, lqg)
+    ratios = mean_ratios(spec.tracked, smc, lqg)
     assert all(r <= 1.2 for r in ratios.values()), ratios
 
 
@@ -55,6 +49,6 @@ def test_c172x_longitudinal_flies_inside_the_limits_up_to_its_top_speed(tmp_path
     assert spec.options()["limit_sigmas"] == 4.0
     for row in smc:
         assert_stable_inside_limits(row)
-    ratios = _mean_ratios(spec, smc, lqg)
+    ratios = mean_ratios(spec.tracked, smc, lqg)
     assert all(r <= 1.2 for r in ratios.values()), ratios
     assert max(r["inputs"]["elevator"]["rate_limited_fraction"] for r in lqg) > 0.20  # the baseline's, for scale
