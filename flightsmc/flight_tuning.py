@@ -33,7 +33,14 @@ import scipy.linalg as sla
 from .errors import DesignError
 from .gusts import DiscreteLoop, GustModel, flight_condition, gust_inputs, gust_model_for
 from .ideal_model import unit_scale
-from .manoeuvre import MANOEUVRE_POSITION_SHARE, MANOEUVRE_RATE_SHARE, Manoeuvre, default_manoeuvres, manoeuvre_for
+from .manoeuvre import (
+    MANOEUVRE_POSITION_SHARE,
+    MANOEUVRE_RATE_SHARE,
+    Manoeuvre,
+    checked_manoeuvre,
+    default_manoeuvres,
+    manoeuvre_for,
+)
 from .search import INFEASIBLE
 from .triple import DesignTriple
 
@@ -469,8 +476,8 @@ class TuningProblem:
         if self.manoeuvre is None:
             return 0.0
         lp, m = loops[0], self.manoeuvre
-        flown = [o for o in m.outputs if o not in m.beyond]
-        shares = m.shares(self.Phi, self.Gam, self.triple.C, [(lp.H_x, lp.H_y, lp.C_u, lp.D_u)], soft=True, only=flown)
+        shares = m.shares(self.Phi, self.Gam, self.triple.C, [(lp.H_x, lp.H_y, lp.C_u, lp.D_u)], soft=True,
+                          only=m.flyable)
         bound = MANOEUVRE_MARGIN * np.array([MANOEUVRE_POSITION_SHARE, MANOEUVRE_RATE_SHARE])
         return float(LIMIT_WEIGHT * np.sum(np.maximum(shares / bound - 1.0, 0.0) ** 2))
 
@@ -560,7 +567,7 @@ def staged_search(cost: Any, starts: Sequence[np.ndarray], evals: int, *, restar
         ``cost_initial``, ``cost_nominal``, ``cost`` (the full objective, or None), ``evaluations``,
         ``robust_to_effectiveness`` (whether the second stage found a feasible point).
     """
-    from .search import SearchResult, best_start, better, search_scale, simplex_search, snapped
+    from .search import SearchResult, best_start, search_scale, simplex_search, snapped
 
     nominal = lambda x: cost(x, (1.0,))  # noqa: E731
     fixed = None if scale is None else np.asarray(scale, float)
@@ -583,8 +590,6 @@ def staged_search(cost: Any, starts: Sequence[np.ndarray], evals: int, *, restar
             # From the best of the optimum and the starts (a slower start may be nearer a loop that flies it), then
             # once more with a fresh simplex.
             repaired = best_start(with_limits, [best.x, *(snapped(x, scale_at(x)) for x in starts)])
-            if better(flown.cost, repaired.cost) or not better(repaired.cost, flown.cost):
-                repaired = flown
             for _ in range(2):
                 repaired = simplex_search(with_limits, repaired, scale_at(repaired.x), max(evals // 6, 50))
                 nfev += repaired.evaluations
@@ -720,12 +725,7 @@ def check_tuning_extras(opts: Any) -> None:
                           f"switching function), got {k!r}")
     given = getattr(opts, "manoeuvre", None)
     if given is not None:
-        if not isinstance(given, Mapping) or not all(
-                isinstance(k, str) and isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                and v > 0 for k, v in given.items()):
-            raise DesignError(f"manoeuvre must map output names to doublet amplitudes > 0 (like {{'phi': 0.15}}; "
-                              f"{{}} for none), got {given!r}")
-        object.__setattr__(opts, "manoeuvre", {k: float(v) for k, v in given.items()})
+        object.__setattr__(opts, "manoeuvre", checked_manoeuvre(given, "manoeuvre"))
     object.__setattr__(opts, "effectiveness", tuple(opts.effectiveness))
     object.__setattr__(opts, "tuning_plants", tuple(opts.tuning_plants))
     if not all(isinstance(t, DesignTriple) for t in opts.tuning_plants):
@@ -787,7 +787,7 @@ def tuning_problems(triple: DesignTriple, opts: Any, *,
         others.append(TuningProblem(other, hz, objective))
     given = getattr(opts, "manoeuvre", None)
     flown = manoeuvre_for(triple, 1.0 / hz, default_manoeuvres(triple) if given is None else dict(given))
-    if flown is not None and set(flown.outputs) <= set(flown.beyond):
+    if flown is not None and not flown.flyable:
         flown = None
     return TuningProblem(triple, hz, objective, manoeuvre=flown), others
 

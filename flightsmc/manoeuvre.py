@@ -18,8 +18,10 @@ have; :attr:`Manoeuvre.beyond` names it, and no law is blamed for it.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -27,9 +29,11 @@ from .defaults import COMMAND_LAG_S, MODEL_INPUT_SHARE
 from .errors import DesignError
 from .ideal_model import lqr_ideal_model, unit_scale
 from .integral import INTEGRAL_PREFIX, default_integral_outputs, plant_of
+from .safe_io import expect
 from .triple import DesignTriple
 
-__all__ = ["MANOEUVRE_POSITION_SHARE", "MANOEUVRE_RATE_SHARE", "Manoeuvre", "default_manoeuvres", "manoeuvre_for"]
+__all__ = ["MANOEUVRE_POSITION_SHARE", "MANOEUVRE_RATE_SHARE", "Manoeuvre", "checked_manoeuvre", "default_manoeuvres",
+           "manoeuvre_for"]
 
 #: Largest share of a manoeuvre's steps an input may spend at its position limit [-].
 MANOEUVRE_POSITION_SHARE = 0.05
@@ -42,6 +46,26 @@ DOUBLET_S, MANOEUVRE_S = (2.0, 4.0, 6.0), 20.0
 SOFT_WIDTH = 0.1
 #: How long after the doublet no input may come near a limit for the loop to be taken as settled [s].
 QUIET_S = 2.0
+
+
+def checked_manoeuvre(given: Any, what: str) -> dict[str, float]:
+    """``given`` (``what`` names it in the message) as a mapping of output name to doublet amplitude, each a finite
+    number > 0 in the output's unit.
+
+    Raises
+    ------
+    DesignError
+        If it is not a mapping, a name is not a string or an amplitude is not a finite number > 0.
+    """
+    expect(given, Mapping, what, DesignError, hint="a mapping like {'phi': 0.2}; {} for none")
+    out = {}
+    for k, v in given.items():
+        if not isinstance(k, str) or isinstance(v, bool) or not isinstance(v, (int, float)) or not (
+                math.isfinite(v) and v > 0):
+            raise DesignError(f"{what} of {k!r} must be a finite number > 0 (its doublet amplitude in the output's "
+                              f"unit), got {v!r}")
+        out[k] = float(v)
+    return out
 
 
 def default_manoeuvres(triple: DesignTriple) -> dict[str, float]:
@@ -94,6 +118,11 @@ class Manoeuvre:
     hi: np.ndarray
     step_max: np.ndarray
     beyond: tuple[str, ...]
+
+    @property
+    def flyable(self) -> tuple[str, ...]:
+        """The doublets not :attr:`beyond` the inputs: those a law can be blamed for."""
+        return tuple(o for o in self.outputs if o not in self.beyond)
 
     def shares(self, Phi: np.ndarray, Gamma: np.ndarray, C: np.ndarray, laws: Sequence[Sequence[np.ndarray]], *,
                soft: bool = False, only: Sequence[str] | None = None) -> np.ndarray:

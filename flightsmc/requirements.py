@@ -27,7 +27,13 @@ from .errors import DesignError
 from .flight_tuning import TURBULENCE_LEVELS, has_flight_condition, input_headroom, input_limits_known
 from .gusts import DiscreteLoop, closed_loop_rms, flight_condition, gust_model_for
 from .ideal_model import unit_scale
-from .manoeuvre import MANOEUVRE_POSITION_SHARE, MANOEUVRE_RATE_SHARE, default_manoeuvres, manoeuvre_for
+from .manoeuvre import (
+    MANOEUVRE_POSITION_SHARE,
+    MANOEUVRE_RATE_SHARE,
+    checked_manoeuvre,
+    default_manoeuvres,
+    manoeuvre_for,
+)
 from .margins import EFFECTIVENESS_REQUIRED, MIL_GAIN_DB, MIL_PHASE_DEG
 from .margins import requirement_table as margin_rows
 from .margins import unmet as margin_unmet
@@ -143,9 +149,7 @@ class Requirements:
                                   "points too")
             object.__setattr__(self, "actuator_tau_s", {str(k): _positive(v, f"lag of {k!r}") for k, v in lags.items()})
         if self.manoeuvre is not None:
-            expect(self.manoeuvre, Mapping, "requirements: manoeuvre", DesignError, hint="a mapping like {'phi': 0.2}")
-            object.__setattr__(self, "manoeuvre", {str(k): _positive(v, f"manoeuvre of {k!r}")
-                                                   for k, v in self.manoeuvre.items()})
+            object.__setattr__(self, "manoeuvre", checked_manoeuvre(self.manoeuvre, "requirements: manoeuvre"))
 
     def tuning_options(self) -> dict[str, Any]:
         """The flight tunings' options that state these requirements (``output_scale``, ``turbulence``,

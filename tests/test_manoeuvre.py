@@ -28,6 +28,18 @@ def test_a_manoeuvre_names_outputs_of_the_triple_with_positive_amplitudes():
         Requirements(manoeuvre={"phi": -0.1})
 
 
+def test_the_tunings_manoeuvre_option_is_checked_as_the_requirement_is():
+    from flightsmc.baseline import LQIOptions
+    from flightsmc.smc.static import StaticOptions
+
+    assert StaticOptions(manoeuvre={"phi": 1}).manoeuvre == {"phi": 1.0}
+    for options in (StaticOptions, LQIOptions):
+        with pytest.raises(DesignError, match=r"manoeuvre of 'phi' must be a finite number > 0"):
+            options(manoeuvre={"phi": float("nan")})
+        with pytest.raises(DesignError, match="manoeuvre: expected Mapping, got the list"):
+            options(manoeuvre=[0.1])
+
+
 @pytest.mark.jsbsim
 @pytest.mark.slow
 def test_the_tuning_flies_the_manoeuvre_inside_the_limits_where_the_turbulence_alone_limit_cycles():
